@@ -1,0 +1,174 @@
+#!/usr/bin/env python3
+"""Steps per second of the full MJX environment step, against classic MuJoCo on all CPU cores.
+
+The MJX figure is the whole ``Reacher3D.step`` (physics, observation, reward, automatic
+reset) vmapped over N envs inside one ``lax.scan`` of ``--steps`` steps, timed over repeated
+calls after a warm-up call; compile time is reported apart. The same is measured for the
+arm with MuJoCo's default solver options (100 iterations, 50 line-search iterations). The
+classic figure is ``mujoco.rollout`` with one thread per CPU core on the same MJCF and the
+same solver options. The accuracy line compares, on classic MuJoCo, our tuned solver options
+with MuJoCo's defaults under the same random torques: the fingertip position gap over a
+500-step episode.
+
+    python benchmarks/env_throughput.py --envs 256 4096 65536 --json results.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+import envs
+from envs import task
+from envs._mjx import mjx
+
+
+def default_options_env() -> envs.Reacher3D:
+    """The same arm with MuJoCo's default solver options."""
+    env = envs.Reacher3D()
+    model = env.mj_model
+    model.opt.iterations, model.opt.ls_iterations = 100, 50
+    env.model = mjx.put_model(model)
+    env._blank = mjx.make_data(env.model)
+    return env
+
+
+def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int) -> dict:
+    def rollout_fn(state, key):
+        def body(state, t):
+            action = jax.random.uniform(jax.random.fold_in(key, t), (num_envs, 3), minval=-1.0, maxval=1.0)
+            state = jax.vmap(env.step)(state, action)
+            return state, state.reward[0]
+        return jax.lax.scan(body, state, jnp.arange(steps))
+
+    keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    jitted = jax.jit(rollout_fn, donate_argnums=0)
+    start = time.perf_counter()
+    compiled = jitted.lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - start
+    state, _ = jax.block_until_ready(jitted(state, jax.random.PRNGKey(1)))  # warm-up, not timed
+    times = []
+    for r in range(repeats):
+        start = time.perf_counter()
+        state, _ = jax.block_until_ready(jitted(state, jax.random.PRNGKey(2 + r)))
+        times.append(time.perf_counter() - start)
+    del compiled
+    best = float(np.median(times))
+    return {
+        "num_envs": num_envs,
+        "steps_per_s": num_envs * steps / best,
+        "compile_s": compile_s,
+        "call_s_median": best,
+        "cache_size_after_calls": jitted._cache_size(),
+        "finite": bool(jnp.all(jnp.isfinite(state.obs))),
+    }
+
+
+def time_classic(steps: int, batch_per_thread: int) -> dict:
+    model = envs.load_model()
+    threads = os.cpu_count() or 1
+    datas = [mujoco.MjData(model) for _ in range(threads)]
+    nbatch = threads * batch_per_thread
+    rng = np.random.default_rng(0)
+    state_size = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    initial = np.zeros((nbatch, state_size))
+    data = mujoco.MjData(model)
+    for i in range(nbatch):
+        data.qpos[:] = task.start_qpos_from_uniform(rng.random(3), np)
+        data.qvel[:] = 0
+        mujoco.mj_getState(model, data, initial[i], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    control = rng.uniform(-1, 1, (nbatch, steps, model.nu))
+    rollout.rollout(model, datas, initial, control, persistent_pool=True)  # warm-up
+    times = []
+    for _ in range(3):
+        start = time.perf_counter()
+        rollout.rollout(model, datas, initial, control, persistent_pool=True)
+        times.append(time.perf_counter() - start)
+    best = float(np.median(times))
+    return {"threads": threads, "nbatch": nbatch, "steps_per_s": nbatch * steps / best, "call_s_median": best}
+
+
+def accuracy_gap(episodes: int = 20, steps: int = 500) -> dict:
+    """Fingertip gap (mm) between tuned and default solver options under the same torques."""
+    tuned = envs.load_model()
+    default = envs.load_model()
+    default.opt.iterations, default.opt.ls_iterations = 100, 50
+    rng = np.random.default_rng(1)
+    gaps_max, gaps_mean, contact_steps = [], [], 0
+    for _ in range(episodes):
+        q0 = task.start_qpos_from_uniform(rng.random(3), np)
+        torques = rng.uniform(-1, 1, (steps, 3))
+        tips = []
+        for model in (tuned, default):
+            data = mujoco.MjData(model)
+            data.qpos[:] = q0
+            trace = []
+            for a in torques:
+                data.ctrl[:] = a
+                mujoco.mj_step(model, data)
+                trace.append(task.forward_kinematics(data.qpos.copy(), np)[1])
+                if model is tuned:
+                    contact_steps += int(data.ncon > 0)
+            tips.append(np.array(trace))
+        gap = np.linalg.norm(tips[0] - tips[1], axis=1) * 1e3
+        gaps_max.append(gap.max())
+        gaps_mean.append(gap.mean())
+    return {
+        "episodes": episodes,
+        "steps": steps,
+        "fingertip_gap_mm_mean": float(np.mean(gaps_mean)),
+        "fingertip_gap_mm_max": float(np.max(gaps_max)),
+        "steps_with_contact_fraction": contact_steps / (episodes * steps),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", type=int, nargs="+", default=[256, 4096, 65536])
+    parser.add_argument("--steps", type=int, default=200, help="steps per lax.scan call")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--skip-default-options", action="store_true")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    jax.config.update("jax_default_matmul_precision", "highest")
+
+    results = {"device": jax.devices()[0].device_kind, "jax": jax.__version__, "mujoco": mujoco.__version__,
+               "cpu_count": os.cpu_count(), "mjx": [], "mjx_default_options": []}
+    env = envs.Reacher3D()
+    for n in args.envs:
+        results["mjx"].append(time_mjx(env, n, args.steps, args.repeats))
+        print("tuned", results["mjx"][-1], flush=True)
+    if not args.skip_default_options:
+        slow = default_options_env()
+        for n in args.envs:
+            results["mjx_default_options"].append(time_mjx(slow, n, args.steps, args.repeats))
+            print("default options", results["mjx_default_options"][-1], flush=True)
+    results["classic"] = time_classic(args.steps, batch_per_thread=64)
+    print("classic", results["classic"], flush=True)
+    results["accuracy"] = accuracy_gap()
+    print("accuracy", results["accuracy"], flush=True)
+
+    classic = results["classic"]["steps_per_s"]
+    print(f"\n| envs | MJX tuned steps/s | compile s | vs classic ({results['classic']['threads']} threads) | MJX default options steps/s |")
+    print("|---|---|---|---|---|")
+    for i, row in enumerate(results["mjx"]):
+        slow = results["mjx_default_options"][i]["steps_per_s"] if results["mjx_default_options"] else float("nan")
+        print(f"| {row['num_envs']:,} | {row['steps_per_s'] / 1e6:.2f}M | {row['compile_s']:.1f} | "
+              f"{row['steps_per_s'] / classic:.1f}x | {slow / 1e6:.2f}M |")
+    print(f"classic MuJoCo rollout: {classic / 1e6:.2f}M steps/s on {results['classic']['threads']} threads")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

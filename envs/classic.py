@@ -1,0 +1,139 @@
+"""The same reaching task on classic MuJoCo, behind the gymnasium API (``Reacher3D-v0``).
+
+Observation, reward, collision flags and target sampling come from ``envs.task``, the code
+the MJX environment uses. The target can be moved during an episode (``set_target``), which
+the IMU replay does at the IMU rate.
+"""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from envs import task
+from envs.model import load_model
+
+
+class Reacher3DEnv(gym.Env):
+    """Classic-MuJoCo twin of ``envs.Reacher3D``; one control period is 0.01 s."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / task.CONTROL_DT))}
+
+    def __init__(
+        self,
+        xml_path: str | os.PathLike | None = None,
+        episode_length: int = task.EPISODE_STEPS,
+        success_radius: float = task.SUCCESS_RADIUS,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.model = load_model(xml_path)
+        self.data = mujoco.MjData(self.model)
+        self.episode_length = int(episode_length)
+        self.success_radius = float(success_radius)
+        self.render_mode = render_mode
+        self._size = (height, width)
+        self._renderer = None
+        self._target_mocap = self.model.body("target").mocapid[0]
+        self.observation_space = spaces.Box(-np.inf, np.inf, (task.OBSERVATION_SIZE,), np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (task.ACTION_SIZE,), np.float32)
+        self.target = np.zeros(3)
+        self.steps = 0
+        self.reached = False
+        self.hold_steps = 0
+
+    # -- state -------------------------------------------------------------------------
+    def _observe(self):
+        qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
+        _, tip = task.forward_kinematics(qpos, np)
+        ground, self_collision = task.collision_flags(qpos, np)
+        distance = float(np.linalg.norm(self.target - tip))
+        within = np.asarray(float(distance < self.success_radius))
+        obs = task.observation(qpos, qvel, self.target, tip, ground, self_collision, within, np)
+        return obs.astype(np.float32), distance, ground, self_collision
+
+    def fingertip(self) -> np.ndarray:
+        """Fingertip position (3,) in metres, from the same kinematics as the observation."""
+        return task.forward_kinematics(self.data.qpos.copy(), np)[1]
+
+    def set_target(self, xyz) -> None:
+        """Moves the target to ``xyz`` (3,) metres; takes effect from the next observation."""
+        xyz = np.asarray(xyz, dtype=np.float64)
+        if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
+            raise ValueError(f"target must be 3 finite numbers, got {xyz!r}")
+        self.target = xyz.copy()
+        self.data.mocap_pos[self._target_mocap] = self.target
+
+    def reset_to(self, qpos, qvel, target) -> np.ndarray:
+        """Starts an episode from explicit qpos, qvel (3,) and target (3,); returns the obs."""
+        qpos = np.asarray(qpos, dtype=np.float64).reshape(3)
+        qvel = np.asarray(qvel, dtype=np.float64).reshape(3)
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = qvel
+        self.set_target(target)
+        mujoco.mj_forward(self.model, self.data)
+        self.steps = 0
+        self.reached = False
+        self.hold_steps = 0
+        return self._observe()[0]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        u_pose, u_target = self.np_random.random(3), self.np_random.random(3)
+        qpos = task.start_qpos_from_uniform(u_pose, np)
+        target = task.target_from_uniform(u_target, np)
+        obs = self.reset_to(qpos, np.zeros(3), target)
+        return obs, self._info(float(np.linalg.norm(self.target - self.fingertip())))
+
+    def _info(self, distance: float) -> dict:
+        return {
+            "distance": distance,
+            "reached": self.reached,
+            "held": self.hold_steps >= task.HOLD_STEPS,
+            "target": self.target.copy(),
+        }
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (task.ACTION_SIZE,):
+            raise ValueError(f"action must have shape (3,), got {action.shape}")
+        if not np.all(np.isfinite(action)):
+            raise ValueError(f"action must be finite, got {action}")
+        action = np.clip(action, -1.0, 1.0)
+        self.data.ctrl[:] = action
+        mujoco.mj_step(self.model, self.data)
+        obs, distance, ground, self_collision = self._observe()
+        reward = float(
+            task.reward(
+                np.asarray(distance), action, ground, self_collision, float(self.reached), self.success_radius, np
+            )
+        )
+        within = distance < self.success_radius
+        self.reached = self.reached or within
+        self.hold_steps = self.hold_steps + 1 if within else 0
+        self.steps += 1
+        terminated = not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        truncated = self.steps >= self.episode_length and not terminated
+        return obs, reward, terminated, truncated, self._info(distance)
+
+    # -- rendering ---------------------------------------------------------------------
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, *self._size)
+        self._renderer.update_scene(self.data, camera="overview")
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

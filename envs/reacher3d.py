@@ -1,0 +1,199 @@
+"""The 3-DoF reacher on MuJoCo MJX: pure, jittable, vmappable ``reset`` and ``step``.
+
+Finished episodes reset inside ``step``; the observation before the reset is kept in
+``EnvState.final_obs`` for bootstrapping through the time limit, and the finished episode's
+metrics in ``EnvState.last_episode`` (valid where ``EnvState.episode_done``).
+
+Bad actions under jit: a step cannot raise, so non-finite action entries are replaced by
+zero torque, the step is counted in ``EpisodeMetrics.bad_action_steps``, and finite actions
+are clipped into [-1, 1]. A wrongly shaped action is a trace-time ``ValueError``.
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+from envs._mjx import mjx
+
+from envs import task
+from envs.model import load_model
+
+
+@struct.dataclass
+class EpisodeMetrics:
+    """Running per-episode figures (all scalars)."""
+
+    episode_return: jax.Array  # () float32, sum of rewards so far
+    length: jax.Array  # () int32, steps taken
+    distance: jax.Array  # () float32, current fingertip-to-target distance, m
+    min_distance: jax.Array  # () float32, m
+    reached: jax.Array  # () bool, within the success radius at some step
+    hold_steps: jax.Array  # () int32, consecutive steps within the radius up to now
+    ground_steps: jax.Array  # () int32, steps with the ground-collision flag
+    self_steps: jax.Array  # () int32, steps with the self-collision flag
+    bad_action_steps: jax.Array  # () int32, steps whose action had a NaN or inf
+
+    @property
+    def held(self) -> jax.Array:
+        """Within the success radius over the last HOLD_STEPS steps."""
+        return self.hold_steps >= task.HOLD_STEPS
+
+
+@struct.dataclass
+class EnvState:
+    """One environment (add a leading axis under vmap)."""
+
+    data: mjx.Data
+    target: jax.Array  # (3,) metres
+    obs: jax.Array  # (18,) observation to act on (after an automatic reset)
+    final_obs: jax.Array  # (18,) observation reached by the last step, before any reset
+    reward: jax.Array  # () float32, reward of the last step
+    done: jax.Array  # () bool, termination (a non-finite physics state)
+    truncated: jax.Array  # () bool, the time limit ended the episode
+    steps: jax.Array  # () int32, steps in the current episode
+    metrics: EpisodeMetrics  # running figures of the current episode
+    last_episode: EpisodeMetrics  # figures of the episode that ended at the last step
+    episode_done: jax.Array  # () bool, an episode ended at the last step
+    key: jax.Array  # PRNG key for automatic resets
+
+
+def _zero_metrics(distance: jax.Array) -> EpisodeMetrics:
+    zi = jnp.zeros((), jnp.int32)
+    return EpisodeMetrics(
+        episode_return=jnp.zeros((), jnp.float32),
+        length=zi,
+        distance=distance,
+        min_distance=distance,
+        reached=jnp.zeros((), bool),
+        hold_steps=zi,
+        ground_steps=zi,
+        self_steps=zi,
+        bad_action_steps=zi,
+    )
+
+
+class Reacher3D:
+    """The MJX environment. ``observation_size == 18``, ``action_size == 3``."""
+
+    observation_size = task.OBSERVATION_SIZE
+    action_size = task.ACTION_SIZE
+
+    def __init__(
+        self,
+        xml_path: str | os.PathLike | None = None,
+        episode_length: int = task.EPISODE_STEPS,
+        success_radius: float = task.SUCCESS_RADIUS,
+    ):
+        if episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {episode_length}")
+        if not success_radius > 0:
+            raise ValueError(f"success_radius must be > 0, got {success_radius}")
+        self.mj_model = load_model(xml_path)
+        self.model = mjx.put_model(self.mj_model)
+        self.episode_length = int(episode_length)
+        self.success_radius = float(success_radius)
+        self._blank = mjx.make_data(self.model)
+
+    # -- construction ------------------------------------------------------------------
+    def reset(self, key: jax.Array) -> EnvState:
+        """A new episode: random collision-free start at rest, random target."""
+        key, k_pose, k_target = jax.random.split(key, 3)
+        qpos = task.start_qpos_from_uniform(jax.random.uniform(k_pose, (3,)), jnp)
+        target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp)
+        return self.reset_to(qpos, jnp.zeros(3), target, key)
+
+    def reset_to(self, qpos, qvel, target, key: jax.Array | None = None) -> EnvState:
+        """A new episode from an explicit start: qpos, qvel (3,) and target (3,) in metres."""
+        qpos = jnp.asarray(qpos, jnp.float32).reshape(3)
+        qvel = jnp.asarray(qvel, jnp.float32).reshape(3)
+        target = jnp.asarray(target, jnp.float32).reshape(3)
+        key = jax.random.PRNGKey(0) if key is None else key
+        data = self._blank.replace(qpos=qpos, qvel=qvel, mocap_pos=target[None, :])
+        obs, distance, _, _ = self._observe(qpos, qvel, target)
+        false = jnp.zeros((), bool)
+        metrics = _zero_metrics(distance)
+        return EnvState(
+            data=data,
+            target=target,
+            obs=obs,
+            final_obs=obs,
+            reward=jnp.zeros((), jnp.float32),
+            done=false,
+            truncated=false,
+            steps=jnp.zeros((), jnp.int32),
+            metrics=metrics,
+            last_episode=metrics,
+            episode_done=false,
+            key=key,
+        )
+
+    # -- dynamics ----------------------------------------------------------------------
+    def _observe(self, qpos, qvel, target):
+        _, tip = task.forward_kinematics(qpos, jnp)
+        ground, self_collision = task.collision_flags(qpos, jnp)
+        distance = jnp.linalg.norm(target - tip)
+        within = (distance < self.success_radius).astype(jnp.float32)
+        obs = task.observation(qpos, qvel, target, tip, ground, self_collision, within, jnp)
+        return obs.astype(jnp.float32), distance, ground, self_collision
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        """One control period (0.01 s) under ``action`` (3,) in [-1, 1]; resets finished episodes."""
+        action = jnp.asarray(action, jnp.float32)
+        if action.shape != (self.action_size,):
+            raise ValueError(f"action must have shape (3,) per environment, got {action.shape}")
+        finite = jnp.isfinite(action)
+        bad_action = ~jnp.all(finite)
+        action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
+
+        data = mjx.step(self.model, state.data.replace(ctrl=action))
+        obs, distance, ground, self_collision = self._observe(data.qpos, data.qvel, state.target)
+        physics_ok = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        within = distance < self.success_radius
+
+        m = state.metrics
+        reward = task.reward(
+            distance, action, ground, self_collision, m.reached.astype(jnp.float32), self.success_radius, jnp
+        )
+        reward = jnp.where(physics_ok, reward, 0.0).astype(jnp.float32)
+        metrics = EpisodeMetrics(
+            episode_return=m.episode_return + reward,
+            length=m.length + 1,
+            distance=distance,
+            min_distance=jnp.minimum(m.min_distance, distance),
+            reached=m.reached | within,
+            hold_steps=jnp.where(within, m.hold_steps + 1, 0),
+            ground_steps=m.ground_steps + (ground > 0),
+            self_steps=m.self_steps + (self_collision > 0),
+            bad_action_steps=m.bad_action_steps + bad_action,
+        )
+        steps = state.steps + 1
+        done = ~physics_ok
+        truncated = (steps >= self.episode_length) & ~done
+        finished = done | truncated
+
+        key, reset_key = jax.random.split(state.key)
+        stepped = state.replace(
+            data=data,
+            obs=jnp.where(physics_ok, obs, 0.0),
+            final_obs=jnp.where(physics_ok, obs, 0.0),
+            reward=reward,
+            done=done,
+            truncated=truncated,
+            steps=steps,
+            metrics=metrics,
+            key=key,
+        )
+        fresh = self.reset(reset_key)
+        after = jax.tree.map(lambda a, b: jnp.where(finished, a, b), fresh, stepped)
+        return after.replace(
+            final_obs=stepped.final_obs,
+            reward=reward,
+            done=done,
+            truncated=truncated,
+            last_episode=jax.tree.map(lambda a, b: jnp.where(finished, a, b), metrics, state.last_episode),
+            episode_done=finished,
+            key=key,
+        )

@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Evaluate a trained actor: on fresh random targets (MJX or classic MuJoCo), or following an IMU.
+
+    python evaluate.py --checkpoint checkpoints/reacher3d_snn
+    python evaluate.py --checkpoint runs/snn_seed0 --backend classic --episodes 100
+    python evaluate.py --checkpoint checkpoints/reacher3d_snn --imu synthetic --plot imu.png
+
+Prints, and writes to --json, the success rates of SPEC section 2 (or of the IMU replay) and
+the execution time of one action (batch 1) on the device the policy runs on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering for --video
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
+    p.add_argument("--checkpoint", type=Path, required=True, help="policy directory, run directory or one checkpoint step")
+    p.add_argument("--episodes", type=int, default=1000, help="random-target episodes (default: 1000)")
+    p.add_argument("--seed", type=int, default=12345, help="seed of the evaluation targets (default: 12345, never a training seed's)")
+    p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
+    p.add_argument("--policy-impl", choices=("jax", "numpy"), default="jax",
+                   help="classic backend and IMU replay: run the actor through JAX or the plain numpy forward pass")
+    p.add_argument("--success-radius", type=float, default=None, help="success radius in metres (default: the one trained for)")
+    p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
+    p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
+    p.add_argument("--imu-format", choices=("auto", "myo", "si", "broad"), default="auto", help="format of --imu PATH")
+    p.add_argument("--radius", type=float, default=0.15, help="IMU mode: distance of the target from the shoulder, m")
+    p.add_argument("--plot", type=Path, default=None, help="IMU mode: plot of target, fingertip and error over time")
+    p.add_argument("--video", type=Path, default=None, help="IMU mode: offscreen video of the replay")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.episodes < 1:
+        print("evaluate.py: error: --episodes must be >= 1", file=sys.stderr)
+        return 2
+    from snntd3_jax import runtime
+    from snntd3_jax.checkpoint import CheckpointError
+    from snntd3_jax.policy import load_policy
+
+    runtime.configure("highest", compilation_cache=True)
+    try:
+        policy = load_policy(args.checkpoint)
+    except CheckpointError as err:
+        print(f"evaluate.py: error: {err}", file=sys.stderr)
+        return 2
+    if args.imu is not None:
+        from snntd3_jax.imu_eval import run_imu_evaluation
+
+        return run_imu_evaluation(policy, args)
+    results = evaluate_random_targets(policy, args)
+    print_results(results)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(results, indent=2) + "\n")
+    return 0
+
+
+def evaluate_random_targets(policy, args) -> dict:
+    import jax
+    import numpy as np
+
+    from envs import Reacher3D, Reacher3DEnv
+    from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy
+
+    radius = args.success_radius or policy.config.success_radius
+    if args.backend == "mjx":
+        env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius)
+        key = jax.random.PRNGKey(args.seed)
+        run = jax.jit(lambda params, k: evaluate_mjx(env, lambda obs: policy.module.apply(params, obs, policy.neuron), k, args.episodes))
+        metrics = jax.device_get(run(policy.params, key))
+        observations = np.asarray(jax.vmap(env.reset)(jax.random.split(key, 1000)).obs)
+        call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)
+        device = jax.devices()[0].device_kind
+    else:
+        act = policy.numpy_policy() if args.policy_impl == "numpy" else policy
+        metrics, call_s = evaluate_classic(act, args.seed, args.episodes, Reacher3DEnv(episode_length=policy.config.episode_length, success_radius=radius))
+        device = "cpu (numpy)" if args.policy_impl == "numpy" else jax.devices()[0].device_kind
+    results = {
+        "checkpoint": str(args.checkpoint),
+        "backend": args.backend,
+        "actor": policy.config.actor,
+        "seed": args.seed,
+        "success_radius_m": radius,
+        **metrics.summary(),
+        "exec_time_ms_median": float(np.median(call_s) * 1e3),
+        "exec_time_ms_p95": float(np.percentile(call_s, 95) * 1e3),
+        "exec_device": device,
+    }
+    return results
+
+
+def print_results(results: dict) -> None:
+    width = max(len(k) for k in results)
+    for key, value in results.items():
+        text = f"{value:.4f}" if isinstance(value, float) else str(value)
+        print(f"{key:<{width}}  {text}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

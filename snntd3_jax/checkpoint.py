@@ -1,0 +1,166 @@
+"""Checkpoints through orbax, metadata as JSON: loading a file never runs code.
+
+A run directory holds ``config.json`` and ``checkpoints/<step>/`` with three items: ``state``
+(the full ``TrainState``: networks, targets, optimiser states, replay buffer, envs, RNG,
+counters), ``actor`` (the actor's parameters alone) and ``meta`` (JSON: progress, timings,
+evaluations). A policy directory (what ``export_policy`` writes, and what is released under
+``checkpoints/``) holds ``policy.json`` and ``actor/``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import jax
+import orbax.checkpoint as ocp
+
+from snntd3_jax.config import TrainConfig
+
+POLICY_FORMAT = "snntd3_jax-policy"
+POLICY_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, foreign or broken; the message is one line."""
+
+
+def _abstract(tree):
+    return jax.tree.map(ocp.utils.to_shape_dtype_struct, tree)
+
+
+def _flatten(tree) -> dict[str, Any]:
+    """{key path: leaf} for the non-empty leaves (orbax refuses zero-size arrays)."""
+    flat = jax.tree_util.tree_flatten_with_path(tree)[0]
+    return {jax.tree_util.keystr(path): leaf for path, leaf in flat if getattr(leaf, "size", 1) > 0}
+
+
+def _unflatten(template, flat: dict[str, Any]):
+    """Rebuilds ``template``'s structure from ``_flatten`` output (empty leaves from the template)."""
+    paths, treedef = jax.tree_util.tree_flatten_with_path(template)
+    leaves = [flat.get(jax.tree_util.keystr(path), leaf) for path, leaf in paths]
+    return jax.tree_util.tree_unflatten(treedef, leaves)
+
+
+class RunCheckpoints:
+    """The checkpoints of one run directory."""
+
+    def __init__(self, run_dir: str | Path, max_to_keep: int = 3, read_only: bool = False):
+        self.run_dir = Path(run_dir).resolve()
+        options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=not read_only, read_only=read_only)
+        self.manager = ocp.CheckpointManager(
+            self.run_dir / "checkpoints", options=options, item_names=("state", "actor", "meta")
+        )
+
+    def latest_step(self) -> int | None:
+        return self.manager.latest_step()
+
+    def save(self, step: int, state, meta: dict[str, Any]) -> None:
+        """Writes checkpoint ``step`` and waits for it (orbax writes to a temporary name first)."""
+        self.manager.save(
+            step,
+            args=ocp.args.Composite(
+                state=ocp.args.StandardSave(_flatten(state)),
+                actor=ocp.args.StandardSave(state.learner.actor_params),
+                meta=ocp.args.JsonSave(meta),
+            ),
+            force=True,
+        )
+        self.manager.wait_until_finished()
+
+    def restore(self, template_state, step: int | None = None):
+        """Returns (state, meta) of ``step`` (default: the latest), shaped like ``template_state``."""
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
+        try:
+            restored = self.manager.restore(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardRestore(_abstract(_flatten(template_state))), meta=ocp.args.JsonRestore()
+                ),
+            )
+        except Exception as err:  # orbax raises many types; the caller wants one line
+            raise CheckpointError(f"cannot restore {self.run_dir} step {step}: {_first_line(err)}") from None
+        return _unflatten(template_state, restored["state"]), restored["meta"]
+
+    def restore_actor(self, template_params, step: int | None = None):
+        step = self.latest_step() if step is None else step
+        if step is None:
+            raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
+        try:
+            restored = self.manager.restore(
+                step,
+                args=ocp.args.Composite(actor=ocp.args.StandardRestore(_abstract(template_params)), meta=ocp.args.JsonRestore()),
+            )
+        except Exception as err:
+            raise CheckpointError(f"cannot restore the actor of {self.run_dir} step {step}: {_first_line(err)}") from None
+        return restored["actor"], restored["meta"]
+
+    def close(self) -> None:
+        self.manager.close()
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip()
+    return text.splitlines()[0][:300] if text else type(err).__name__
+
+
+def write_config(run_dir: str | Path, config: TrainConfig) -> None:
+    path = Path(run_dir) / "config.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(config.to_json() + "\n")
+
+
+def read_config(path: str | Path) -> TrainConfig:
+    """Reads a ``TrainConfig`` from a JSON file, with a one-line error if it is not one."""
+    path = Path(path)
+    try:
+        values = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise CheckpointError(f"missing {path}") from None
+    except (OSError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"{path} is not valid JSON: {_first_line(err)}") from None
+    if isinstance(values, dict) and "config" in values and isinstance(values["config"], dict):
+        values = values["config"]
+    if not isinstance(values, dict):
+        raise CheckpointError(f"{path} does not hold a training config")
+    try:
+        return TrainConfig.from_dict(values)
+    except (TypeError, ValueError) as err:
+        raise CheckpointError(f"{path} is not a snntd3_jax config: {_first_line(err)}") from None
+
+
+def export_policy(policy_dir: str | Path, config: TrainConfig, actor_params, info: dict[str, Any] | None = None) -> Path:
+    """Writes the actor alone (parameters through orbax, config and notes as JSON)."""
+    policy_dir = Path(policy_dir).resolve()
+    policy_dir.mkdir(parents=True, exist_ok=True)
+    actor_dir = policy_dir / "actor"
+    checkpointer = ocp.StandardCheckpointer()
+    checkpointer.save(actor_dir, jax.device_get(actor_params), force=True)
+    checkpointer.wait_until_finished()
+    meta = {"format": POLICY_FORMAT, "version": POLICY_VERSION, "config": config.to_dict(), "info": info or {}}
+    (policy_dir / "policy.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    return policy_dir
+
+
+def read_policy_meta(policy_dir: str | Path) -> dict[str, Any]:
+    path = Path(policy_dir) / "policy.json"
+    try:
+        meta = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise CheckpointError(f"{path} is not a readable policy file: {_first_line(err)}") from None
+    if not isinstance(meta, dict) or meta.get("format") != POLICY_FORMAT:
+        raise CheckpointError(f"{path} is not a snntd3_jax policy (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+    if meta.get("version") != POLICY_VERSION:
+        raise CheckpointError(f"{path} has policy version {meta.get('version')!r}, this code reads {POLICY_VERSION}")
+    return meta
+
+
+def restore_policy_params(policy_dir: str | Path, template_params):
+    actor_dir = Path(policy_dir).resolve() / "actor"
+    try:
+        return ocp.StandardCheckpointer().restore(actor_dir, _abstract(template_params))
+    except Exception as err:
+        raise CheckpointError(f"cannot read the actor parameters in {actor_dir}: {_first_line(err)}") from None

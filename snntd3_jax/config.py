@@ -1,0 +1,199 @@
+"""The typed training configuration.
+
+``TrainConfig`` is frozen and static: whatever changes array shapes or the program (number
+of envs, hidden size, T, batch size, updates per iteration) lives here. The scalar
+hyperparameters that a scan may ``vmap`` over (learning rates, tau, noises, discount,
+threshold, surrogate beta, leak) are the fields listed in ``HYPERPARAMETERS``; the trainer
+passes them as traced arrays (``HyperParams``).
+
+TD3 defaults follow Fujimoto et al. (2018) and the spiking TD3 of Akl et al. (2023) that the
+paper follows (policy noise 0.2 clipped at 0.5, policy delay 2, tau 0.005, discount 0.99,
+exploration noise 0.1). Changes for many parallel envs: a larger batch (1024 instead of
+256), since each iteration brings ``num_envs`` new transitions, and several gradient updates
+per iteration, since the GPU is cheaper per update than per env step; the actor learning
+rate is 3e-4 (the critic keeps 1e-3), which kept the spiking actor stable in our runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from typing import Any
+
+import jax.numpy as jnp
+from flax import struct
+
+HYPERPARAMETERS = (
+    "actor_lr",
+    "critic_lr",
+    "tau",
+    "gamma",
+    "exploration_noise",
+    "policy_noise",
+    "noise_clip",
+    "threshold",
+    "surrogate_beta",
+    "leak",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run needs; one docstring line per field."""
+
+    num_envs: int = 256
+    """Parallel MJX environments."""
+    total_steps: int = 20_000_000
+    """Env steps (summed over envs) after which training stops."""
+    seed: int = 0
+    """Seed of the run (parameters, envs, exploration, replay sampling)."""
+    actor: str = "snn"
+    """Actor network: 'snn' (spiking actor network) or 'mlp' (non-spiking baseline)."""
+    timesteps: int = 5
+    """SNN timesteps T per action."""
+    hidden: int = 256
+    """Neurons per hidden layer (actor and critics)."""
+    reset: str = "zero"
+    """IF reset after a spike: 'zero' or 'subtract' (the threshold)."""
+    actor_lr: float = 3e-4
+    """Adam learning rate of the actor."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critics."""
+    tau: float = 0.005
+    """Polyak factor of the target networks."""
+    gamma: float = 0.99
+    """Discount factor."""
+    exploration_noise: float = 0.1
+    """Std of the Gaussian exploration noise on actions."""
+    policy_noise: float = 0.2
+    """Std of the target-policy smoothing noise."""
+    noise_clip: float = 0.5
+    """Clip of the target-policy smoothing noise."""
+    threshold: float = 1.0
+    """Firing threshold of the IF neurons."""
+    surrogate_beta: float = 100.0
+    """Steepness beta of the fast-sigmoid surrogate gradient."""
+    leak: float = 1.0
+    """Membrane decay per timestep (1.0: IF, no leak; < 1: leaky IF)."""
+    policy_delay: int = 2
+    """Critic updates per actor and target update."""
+    updates_per_iter: int = 8
+    """Critic gradient updates K per iteration (one env step in every env)."""
+    batch_size: int = 1024
+    """Transitions per gradient update."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity (rounded up to a multiple of num_envs), on the device."""
+    warmup_steps: int = 25_600
+    """Env steps of uniformly random actions before learning starts."""
+    iters_per_chunk: int = 250
+    """Iterations per jitted chunk between host-side logging."""
+    eval_every: int = 4
+    """Chunks between deterministic evaluations (0: only at the end)."""
+    eval_episodes: int = 1000
+    """Fresh random targets per evaluation."""
+    stop_success: float = 0.0
+    """Stop once an evaluation reaches this reached and held rate (0: never)."""
+    checkpoint_every: int = 8
+    """Chunks between checkpoints (the last one is always written)."""
+    time_budget_s: float = 0.0
+    """Stop after this many seconds of training, compile and evaluation excluded (0: no limit)."""
+    success_radius: float = 0.005
+    """Success radius in metres (the paper's 5 mm)."""
+    episode_length: int = 500
+    """Steps per episode before truncation."""
+    matmul_precision: str = "highest"
+    """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
+
+    def __post_init__(self):
+        errors = []
+        positive = ("num_envs", "total_steps", "timesteps", "hidden", "policy_delay", "updates_per_iter",
+                    "batch_size", "buffer_size", "iters_per_chunk", "eval_episodes", "episode_length")
+        for name in positive:
+            if getattr(self, name) < 1:
+                errors.append(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.actor not in ("snn", "mlp"):
+            errors.append(f"actor must be 'snn' or 'mlp', got {self.actor!r}")
+        if self.reset not in ("zero", "subtract"):
+            errors.append(f"reset must be 'zero' or 'subtract', got {self.reset!r}")
+        if self.updates_per_iter % self.policy_delay:
+            errors.append(f"updates_per_iter ({self.updates_per_iter}) must be a multiple of policy_delay ({self.policy_delay})")
+        for name in ("actor_lr", "critic_lr", "tau", "threshold", "surrogate_beta", "success_radius"):
+            if not getattr(self, name) > 0:
+                errors.append(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.gamma < 1:
+            errors.append(f"gamma must be in (0, 1), got {self.gamma}")
+        if not 0 < self.leak <= 1:
+            errors.append(f"leak must be in (0, 1], got {self.leak}")
+        if self.warmup_steps < 0 or self.eval_every < 0 or self.checkpoint_every < 0 or self.time_budget_s < 0:
+            errors.append("warmup_steps, eval_every, checkpoint_every and time_budget_s must be >= 0")
+        if self.matmul_precision not in ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16"):
+            errors.append(f"matmul_precision {self.matmul_precision!r} is not a JAX precision")
+        if errors:
+            raise ValueError("; ".join(errors))
+
+    # -- derived values ----------------------------------------------------------------
+    @property
+    def buffer_capacity(self) -> int:
+        """Replay capacity rounded up to whole iterations."""
+        return -(-self.buffer_size // self.num_envs) * self.num_envs
+
+    @property
+    def warmup_iters(self) -> int:
+        return -(-self.warmup_steps // self.num_envs)
+
+    @property
+    def total_iters(self) -> int:
+        """Learning iterations after the warm-up."""
+        return max(1, -(-(self.total_steps - self.warmup_iters * self.num_envs) // self.num_envs))
+
+    @property
+    def total_chunks(self) -> int:
+        return -(-self.total_iters // self.iters_per_chunk)
+
+    def hyperparams(self) -> "HyperParams":
+        return HyperParams(**{name: jnp.float32(getattr(self, name)) for name in HYPERPARAMETERS})
+
+    # -- JSON (never pickle) -----------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "TrainConfig":
+        known = {f.name: f.type for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - set(known))
+        if unknown:
+            raise ValueError(f"unknown config fields: {', '.join(unknown)}")
+        return cls(**values)
+
+    @classmethod
+    def field_docs(cls) -> dict[str, str]:
+        """One line per field, from the attribute docstrings above (for --help)."""
+        import ast
+        import inspect
+        import textwrap
+
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+        docs, body = {}, tree.body[0].body
+        for node, nxt in zip(body, body[1:]):
+            if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+                docs[node.target.id] = nxt.value.value
+        return docs
+
+
+@struct.dataclass
+class HyperParams:
+    """The traced scalar hyperparameters (each a float32 array, batched under a scan)."""
+
+    actor_lr: Any
+    critic_lr: Any
+    tau: Any
+    gamma: Any
+    exploration_noise: Any
+    policy_noise: Any
+    noise_clip: Any
+    threshold: Any
+    surrogate_beta: Any
+    leak: Any

@@ -1,0 +1,353 @@
+"""Orientation from gyroscope and accelerometer: complementary and Kalman fusion on quaternions.
+
+As in Park et al. (2025), gyroscope integration (accurate over seconds, drifting over minutes)
+is combined with the accelerometer's tilt (noisy and disturbed by motion, but drift-free),
+and a Kalman filter weighs the two against their noise. Everything runs on quaternions:
+filters on Euler angles break down under 3-D rotation (gimbal lock at +-90 degrees pitch
+and angle wrap-around), so Euler angles are an output format only (``quaternion.to_euler``).
+
+Both filters share three ideas:
+
+1. Strapdown integration: the bias-corrected gyroscope turns a "strapdown" frame
+   ``q_gyr``, ``q_gyr <- q_gyr * exp((gyr - bias) dt)``; it is an almost inertial frame.
+2. The accelerometer is rotated into that frame and low-passed there (2nd-order
+   Butterworth, time constant ``tau_acc_s``). In that frame gravity stands still while the
+   sensor rotates, so the low-pass removes linear acceleration and vibration without lagging
+   behind rotations. This is the central idea of VQF (D. Laidig and T. Seel, "VQF: Highly
+   accurate IMU orientation estimation with bias estimation and magnetic disturbance
+   rejection", Information Fusion 91, 2023), written here from the paper's description.
+3. An earth-frame inclination correction ``q_inc`` (a rotation about horizontal axes) turns
+   the strapdown frame so that the low-passed gravity points up; the output is
+   ``q = q_inc * q_gyr``. Heading is unobservable without a magnetometer and is left to the
+   gyroscope: it starts at zero (``quaternion.from_tilt`` of the first samples) and drifts
+   only with the residual gyroscope bias.
+
+``complementary`` applies the whole inclination correction at each sample (the low-pass is
+the complementary split: low frequencies of the tilt from the accelerometer, high ones from
+the gyroscope) and averages the gyroscope during detected rest to estimate its bias.
+
+``kalman`` is an error-state Kalman filter with state ``[c_x, c_y, db_x, db_y, db_z]``: the
+small inclination error of the estimate (rad, earth frame) and the error of the gyroscope
+bias estimate (rad/s, body frame). The inclination error grows with gyroscope noise and
+with ``-R db dt``; it is measured by the horizontal part of the low-passed gravity direction
+at every sample, and the bias error is measured directly by the mean gyroscope rate during
+detected rest. After each update the error is moved into ``q_inc`` and the bias estimate
+(the usual multiplicative reset). The bias thus is estimated at rest and, through the
+correlation the motion creates between tilt and bias, also while moving.
+
+``vqf`` calls the reference implementation (``pip install vqf``) for comparison.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from snntd3_jax.imu import quaternion as Q
+
+METHODS = ("kalman", "complementary", "vqf")
+
+
+@dataclass(frozen=True)
+class FusionParams:
+    """Tuning of the filters; the defaults were tuned on five BROAD trials at 50 Hz."""
+
+    tau_acc_s: float = 3.0  # low-pass time constant of the accelerometer in the strapdown frame, s
+    gyr_noise: float = 0.003  # Kalman: gyroscope white noise + unmodelled rate error, rad/s
+    acc_noise: float = 0.01  # Kalman: noise of the low-passed gravity direction, rad
+    bias_walk: float = 1e-5  # Kalman: random walk of the gyroscope bias, rad/s/sqrt(s)
+    bias_prior: float = 0.1  # Kalman: prior std of the bias when none is given, rad/s
+    bias_prior_given: float = 0.005  # Kalman: prior std of a given bias (calibration), rad/s
+    rest_bias_noise: float = 0.003  # Kalman: noise of the rest measurement of the bias, rad/s
+    rest_bias_tau_s: float = 1.0  # complementary: time constant of the bias average at rest, s
+    rest_window_s: float = 1.5  # rest: the sensor must be still over this window, s
+    rest_gyr_dev: float = math.radians(0.6)  # rest: RMS deviation of the gyroscope in the window, rad/s
+    rest_acc_dev: float = 0.2  # rest: RMS deviation of the accelerometer in the window, m/s^2
+    rest_max_rate: float = math.radians(3.0)  # rest: |mean rate - bias| must stay below this, rad/s
+
+
+def _butterworth2(tau_s: float, dt: float):
+    """Coefficients (b0, b1, b2, a1, a2) of a 2nd-order Butterworth low-pass, bilinear transform.
+
+    The cut-off sqrt(2) / (2 pi tau) gives the filter the time constant tau of a first-order
+    low-pass (as in VQF), with a steeper roll-off against vibration.
+    """
+    fc = math.sqrt(2.0) / (2.0 * math.pi * tau_s)
+    c = math.tan(math.pi * fc * dt)
+    d = c * c + math.sqrt(2.0) * c + 1.0
+    b0 = c * c / d
+    return b0, 2.0 * b0, b0, 2.0 * (c * c - 1.0) / d, (1.0 - math.sqrt(2.0) * c + c * c) / d
+
+
+def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = FusionParams()):
+    """(still, mean_gyr): causal rest detection over a sliding window.
+
+    ``still[k]`` (N,) is True when, over the ``rest_window_s`` ending at sample k, the RMS
+    deviation of the gyroscope from its window mean is below ``rest_gyr_dev`` and that of
+    the accelerometer below ``rest_acc_dev``; ``mean_gyr[k]`` (N, 3) is the window mean of
+    the gyroscope in rad/s, which at rest is the bias. Vectorised with cumulative sums.
+    """
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    n = len(gyr)
+    w = max(2, int(round(params.rest_window_s * rate_hz)))
+    still = np.zeros(n, dtype=bool)
+    mean_gyr = np.zeros((n, 3))
+    if n < w:
+        return still, mean_gyr
+
+    def window_stats(x):
+        c1 = np.cumsum(np.concatenate([np.zeros((1, 3)), x]), axis=0)
+        c2 = np.cumsum(np.concatenate([[0.0], np.sum(x * x, axis=1)]))
+        m = (c1[w:] - c1[:-w]) / w
+        var = (c2[w:] - c2[:-w]) / w - np.sum(m * m, axis=1)
+        return m, np.sqrt(np.maximum(var, 0.0))
+
+    mg, dev_g = window_stats(gyr)
+    _, dev_a = window_stats(acc)
+    still[w - 1 :] = (dev_g < params.rest_gyr_dev) & (dev_a < params.rest_acc_dev)
+    mean_gyr[w - 1 :] = mg
+    return still, mean_gyr
+
+
+def _initial_tilt(acc, rate_hz):
+    """Tilt quaternion from the mean accelerometer of the first 0.1 s."""
+    m = max(1, int(round(0.1 * rate_hz)))
+    return Q.from_tilt(np.mean(acc[:m], axis=0))
+
+
+class _Strapdown:
+    """Gyroscope integration plus the accelerometer low-pass in the strapdown frame (floats)."""
+
+    def __init__(self, q0, acc0, tau_s, dt):
+        self.w, self.x, self.y, self.z = (float(v) for v in q0)
+        self.dt = dt
+        self.coef = _butterworth2(tau_s, dt)
+        a = self.to_frame(acc0)
+        # start the filter in steady state at the first sample
+        self.x1 = self.x2 = self.y1 = self.y2 = a
+
+    def turn(self, gx, gy, gz):
+        """q <- q * exp(omega dt), omega in rad/s."""
+        rx, ry, rz = gx * self.dt, gy * self.dt, gz * self.dt
+        ang = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if ang < 1e-12:
+            return
+        s = math.sin(0.5 * ang) / ang
+        dw, dx, dy, dz = math.cos(0.5 * ang), rx * s, ry * s, rz * s
+        w, x, y, z = self.w, self.x, self.y, self.z
+        w, x, y, z = (
+            w * dw - x * dx - y * dy - z * dz,
+            w * dx + x * dw + y * dz - z * dy,
+            w * dy - x * dz + y * dw + z * dx,
+            w * dz + x * dy - y * dx + z * dw,
+        )
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        self.w, self.x, self.y, self.z = w / norm, x / norm, y / norm, z / norm
+
+    def to_frame(self, v):
+        """v (3 floats) from body to strapdown coordinates."""
+        return _rotate((self.w, self.x, self.y, self.z), v)
+
+    def lowpass(self, acc):
+        """Feeds one accelerometer sample (body frame); returns the low-passed gravity (strapdown frame)."""
+        b0, b1, b2, a1, a2 = self.coef
+        x0 = self.to_frame(acc)
+        y0 = tuple(b0 * p + b1 * q + b2 * r - a1 * s - a2 * u for p, q, r, s, u in zip(x0, self.x1, self.x2, self.y1, self.y2))
+        self.x2, self.x1, self.y2, self.y1 = self.x1, x0, self.y1, y0
+        return y0
+
+
+def _rotate(q, v):
+    """v rotated by the unit quaternion q (tuples of floats)."""
+    w, x, y, z = q
+    vx, vy, vz = v
+    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    cx, cy, cz = y * vz - z * vy, z * vx - x * vz, x * vy - y * vx
+    return (
+        vx + 2.0 * (w * cx + y * cz - z * cy),
+        vy + 2.0 * (w * cy + z * cx - x * cz),
+        vz + 2.0 * (w * cz + x * cy - y * cx),
+    )
+
+
+def _mul(a, b):
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _horizontal_turn(cx, cy):
+    """Quaternion of the rotation vector (cx, cy, 0)."""
+    ang = math.sqrt(cx * cx + cy * cy)
+    if ang < 1e-15:
+        return (1.0, 0.0, 0.0, 0.0)
+    s = math.sin(0.5 * ang) / ang
+    return (math.cos(0.5 * ang), cx * s, cy * s, 0.0)
+
+
+def _normalized(q):
+    n = math.sqrt(sum(v * v for v in q))
+    return tuple(v / n for v in q)
+
+
+def _inclination_error(q_inc, lp):
+    """(c_x, c_y): horizontal rotation vector that would make the gravity estimate ``lp`` point up.
+
+    ``lp`` is low-passed gravity in the strapdown frame; turned into the earth frame by
+    ``q_inc`` it should be +z. The correction turns it onto +z about the axis (a_y, -a_x, 0).
+    """
+    ax, ay, az = _rotate(q_inc, lp)
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax / norm, ay / norm, az / norm
+    s = math.hypot(ax, ay)
+    if s < 1e-15:
+        return 0.0, 0.0
+    ang = math.atan2(s, az)
+    return ay / s * ang, -ax / s * ang
+
+
+def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = FusionParams()):
+    """Complementary fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    n, dt = len(gyr), 1.0 / rate_hz
+    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
+    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+    k_bias = 1.0 - math.exp(-dt / params.rest_bias_tau_s)
+    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
+    q_inc = (1.0, 0.0, 0.0, 0.0)
+    out = np.empty((n, 4))
+    for k in range(n):
+        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
+            bias += k_bias * (mean_gyr[k] - bias)
+        if k > 0:
+            g = gyr[k]
+            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
+        lp = sd.lowpass(acc[k])
+        cx, cy = _inclination_error(q_inc, lp)
+        q_inc = _normalized(_mul(_horizontal_turn(cx, cy), q_inc))
+        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
+    return out
+
+
+def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = FusionParams()):
+    """Error-state Kalman fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    n, dt = len(gyr), 1.0 / rate_hz
+    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
+    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+    prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
+    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
+    q_inc = (1.0, 0.0, 0.0, 0.0)
+
+    # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
+    P = np.diag([0.05**2, 0.05**2, prior**2, prior**2, prior**2])
+    Q_c = (params.gyr_noise * dt) ** 2
+    Q_b = params.bias_walk**2 * dt
+    R_acc = params.acc_noise**2
+    R_rest = params.rest_bias_noise**2 * np.eye(3)
+    eye5 = np.eye(5)
+    H_rest = np.hstack([np.zeros((3, 2)), np.eye(3)])
+    out = np.empty((n, 4))
+    for k in range(n):
+        if k > 0:
+            g = gyr[k]
+            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
+            w, qx, qy, qz = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
+            # predict: c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation
+            A = -dt * np.array(
+                [
+                    [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
+                    [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
+                ]
+            )
+            APbb = A @ P[2:, 2:]
+            Pcb = P[:2, 2:] + APbb
+            P[:2, :2] += A @ P[2:, :2] + P[:2, 2:] @ A.T + APbb @ A.T
+            P[0, 0] += Q_c
+            P[1, 1] += Q_c
+            P[:2, 2:] = Pcb
+            P[2:, :2] = Pcb.T
+            P[2, 2] += Q_b
+            P[3, 3] += Q_b
+            P[4, 4] += Q_b
+        x = np.zeros(5)
+        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
+            # at rest the gyroscope reads its bias: measurement db = mean rate - bias
+            K = P[:, 2:] @ np.linalg.inv(P[2:, 2:] + R_rest)
+            x = K @ (mean_gyr[k] - bias)
+            P = (eye5 - K @ H_rest) @ P
+        lp = sd.lowpass(acc[k])
+        # measurement of the inclination error, relative to the correction already in x
+        zx, zy = _inclination_error(q_inc, lp)
+        s00, s01, s11 = P[0, 0] + R_acc, P[0, 1], P[1, 1] + R_acc
+        det = s00 * s11 - s01 * s01
+        S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
+        K = P[:, :2] @ S_inv
+        x += K @ np.array([zx - x[0], zy - x[1]])
+        IKH = eye5.copy()
+        IKH[:, :2] -= K
+        P = IKH @ P @ IKH.T + R_acc * (K @ K.T)
+        # reset: move the estimated errors into the nominal state
+        q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), q_inc))
+        bias += x[2:]
+        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
+    return out
+
+
+def vqf_reference(gyr, acc, rate_hz: float, gyro_bias=None):
+    """Orientations (N, 4) from the ``vqf`` package (6-D, no magnetometer), for comparison."""
+    try:
+        from vqf import VQF
+    except ImportError:
+        raise ImportError("method='vqf' needs the optional package vqf (pip install vqf)") from None
+    f = VQF(1.0 / rate_hz)
+    if gyro_bias is not None:
+        f.setBiasEstimate(np.asarray(gyro_bias, dtype=float), -1.0)
+    res = f.updateBatch(np.ascontiguousarray(gyr, dtype=float), np.ascontiguousarray(acc, dtype=float))
+    return np.asarray(res["quat6D"])
+
+
+def estimate_orientation(gyr, acc, rate_hz: float, method: str = "kalman", *, gyro_bias=None, params=None):
+    """Orientation (N, 4) unit quaternions w, x, y, z (body to a z-up earth frame).
+
+    gyr (N, 3) in rad/s and acc (N, 3) in m/s^2, sampled uniformly at ``rate_hz``; each
+    gyroscope sample is taken as the mean rate over the period that ends at it, so row k is
+    the orientation at sample k. ``gyro_bias`` (3,) rad/s, e.g. from ``calibrate``, is the
+    starting bias estimate, refined at rest (and, for ``kalman``, in motion). Methods:
+    ``"kalman"`` (default), ``"complementary"``, ``"vqf"`` (needs the vqf package). The
+    heading starts at zero; without a magnetometer it is relative to the first samples.
+    """
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    if gyr.ndim != 2 or gyr.shape[1] != 3 or acc.shape != gyr.shape:
+        raise ValueError(f"gyr and acc must both be (N, 3), got {gyr.shape} and {acc.shape}")
+    if len(gyr) == 0:
+        return np.zeros((0, 4))
+    if not (np.all(np.isfinite(gyr)) and np.all(np.isfinite(acc))):
+        raise ValueError("gyr and acc must be finite (load files with load_recording, which bridges NaN)")
+    if not rate_hz > 0:
+        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    params = FusionParams() if params is None else params
+    if method == "kalman":
+        return kalman(gyr, acc, rate_hz, gyro_bias, params)
+    if method == "complementary":
+        return complementary(gyr, acc, rate_hz, gyro_bias, params)
+    if method == "vqf":
+        return vqf_reference(gyr, acc, rate_hz, gyro_bias)
+    raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+
+
+def roll_pitch_yaw(quat):
+    """Roll, pitch, yaw (N, 3) in rad of orientations (N, 4) (see ``quaternion.to_euler``)."""
+    return Q.to_euler(quat)
+
+
+def roll_pitch_yaw_deg(quat):
+    """Roll, pitch, yaw (N, 3) in degrees."""
+    return np.rad2deg(Q.to_euler(quat))

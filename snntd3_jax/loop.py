@@ -1,0 +1,291 @@
+"""The host side of a training run: compile, run chunks, log, evaluate, checkpoint.
+
+The host never touches the hot loop: each call runs ``iters_per_chunk`` iterations on the
+device, and between calls the host reads a few scalars, prints a progress line, appends to
+``log.csv`` (and TensorBoard where it is installed), evaluates every ``eval_every`` chunks,
+and checkpoints every ``checkpoint_every`` chunks. A non-finite loss or parameter stops the
+run before anything is written, so the last checkpoint stays the last good one. Ctrl-C
+finishes the chunk in flight, checkpoints and exits; a second Ctrl-C aborts.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import signal
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from snntd3_jax.checkpoint import RunCheckpoints, export_policy, write_config
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.trainer import ChunkMetrics, make_train
+
+EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
+
+
+class TrainingDiverged(RuntimeError):
+    """A non-finite loss or parameter; the message says where and which checkpoint survives."""
+
+
+LOG_FIELDS = (
+    "chunk", "env_steps", "wall_s", "train_s", "env_steps_per_s", "updates_per_s", "critic_loss", "actor_loss",
+    "q_mean", "episodes", "episode_return", "reached_rate", "held_rate", "final_distance_mm",
+    "eval_reached_rate", "eval_held_rate", "eval_final_distance_mm",
+)
+
+
+class _Logger:
+    """CSV log, optional TensorBoard events and the printed progress line."""
+
+    def __init__(self, run_dir: Path, append: bool, echo: Callable[[str], None]):
+        self.path = run_dir / "log.csv"
+        new = not (append and self.path.is_file())
+        self.file = open(self.path, "w" if new else "a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=LOG_FIELDS, extrasaction="ignore")
+        if new:
+            self.writer.writeheader()
+        self.echo = echo
+        self.tensorboard = _tensorboard_writer(run_dir / "tensorboard")
+
+    def row(self, row: dict[str, Any]) -> None:
+        self.writer.writerow(row)
+        self.file.flush()
+        if self.tensorboard is not None:
+            for key, value in row.items():
+                if key not in ("chunk", "env_steps") and value not in ("", None):
+                    self.tensorboard.add_scalar(key, float(value), int(row["env_steps"]))
+
+    def close(self) -> None:
+        self.file.close()
+        if self.tensorboard is not None:
+            self.tensorboard.close()
+
+
+def _tensorboard_writer(path: Path):
+    for module in ("torch.utils.tensorboard", "tensorboardX"):
+        try:
+            writer_cls = __import__(module, fromlist=["SummaryWriter"]).SummaryWriter
+            return writer_cls(str(path))
+        except Exception:  # not installed, or installed without tensorboard
+            continue
+    return None
+
+
+def _progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
+    eval_part = ""
+    if row.get("eval_reached_rate", "") != "":
+        eval_part = f" | eval reached {row['eval_reached_rate']:.3f} held {row['eval_held_rate']:.3f}"
+    return (
+        f"[{chunk:>4}/{config.total_chunks}] {row['env_steps']:>12,} steps "
+        f"{row['env_steps_per_s'] / 1e3:7.1f}k steps/s {row['updates_per_s']:7.0f} upd/s "
+        f"return {row['episode_return']:8.1f} reached {row['reached_rate']:.3f} held {row['held_rate']:.3f}"
+        f"{eval_part} ({row['wall_s']:.0f}s)"
+    )
+
+
+def _compile(fn, *args, donate: bool = False):
+    """AOT-compiles ``fn`` for ``args``; returns (compiled, seconds)."""
+    start = time.perf_counter()
+    compiled = jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*args).compile()
+    return compiled, time.perf_counter() - start
+
+
+def run_training(
+    config: TrainConfig,
+    run_dir: str | Path,
+    resume: bool = False,
+    echo: Callable[[str], None] = print,
+    max_chunks: int | None = None,
+) -> dict[str, Any]:
+    """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
+
+    ``resume`` continues from the latest checkpoint of ``run_dir``. ``max_chunks`` stops after
+    that many chunks in this call (used by tests to simulate an interruption).
+    """
+    run_dir = Path(run_dir).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_config(run_dir, config)
+    wall_start = time.perf_counter()
+    trainer = make_train(config)
+    hp = config.hyperparams()
+    checkpoints = RunCheckpoints(run_dir)
+    logger = None
+    stop = {"requested": False}
+
+    def on_sigint(signum, frame):
+        if stop["requested"]:
+            raise KeyboardInterrupt
+        stop["requested"] = True
+        echo("interrupt: finishing the current chunk, then checkpointing (Ctrl-C again to abort)")
+
+    previous_handler = signal.signal(signal.SIGINT, on_sigint) if _main_thread() else None
+    try:
+        key = jax.random.PRNGKey(config.seed)
+        init, compile_s = _compile(trainer.init, key, hp)
+        state = init(key, hp)
+        meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
+        if resume and checkpoints.latest_step() is not None:
+            state, meta = checkpoints.restore(state)
+            echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
+        else:
+            if resume:
+                echo(f"no checkpoint in {run_dir}; starting fresh")
+            warmup, seconds = _compile(trainer.warmup, state, hp, donate=True)
+            compile_s += seconds
+            start = time.perf_counter()
+            state = jax.block_until_ready(warmup(state, hp))
+            meta["warmup_s"] = time.perf_counter() - start
+        chunk_fn, seconds = _compile(trainer.chunk, state, hp, donate=True)
+        compile_s += seconds
+        eval_fn, seconds = _compile(
+            lambda params, k: trainer.evaluate(params, k, hp), state.learner.actor_params, key
+        )
+        compile_s += seconds
+        meta["compile_s"] = meta.get("compile_s", 0.0) + compile_s
+        echo(
+            f"{config.actor} actor, {config.num_envs} envs, {config.total_chunks} chunks of "
+            f"{config.iters_per_chunk} iterations x {config.updates_per_iter} updates; "
+            f"compiled in {compile_s:.1f}s on {jax.devices()[0].device_kind}"
+        )
+        logger = _Logger(run_dir, append=resume, echo=echo)
+        eval_key = jax.random.PRNGKey(config.seed + EVAL_SEED_OFFSET)
+        last_saved = meta["chunk"]
+        chunk = meta["chunk"]
+        chunks_here = 0
+        while chunk < config.total_chunks and not stop["requested"]:
+            if max_chunks is not None and chunks_here >= max_chunks:
+                break
+            start = time.perf_counter()
+            state, metrics = chunk_fn(state, hp)
+            metrics: ChunkMetrics = jax.device_get(metrics)
+            seconds = time.perf_counter() - start
+            chunk += 1
+            chunks_here += 1
+            if not bool(metrics.finite):
+                raise TrainingDiverged(
+                    f"non-finite loss or parameter in chunk {chunk} (critic loss {float(metrics.critic_loss)}, "
+                    f"actor loss {float(metrics.actor_loss)}); last good checkpoint: chunk {last_saved} in {run_dir}"
+                )
+            meta["train_s"] += seconds
+            iters = config.iters_per_chunk
+            row = {
+                "chunk": chunk,
+                "env_steps": int(metrics.env_steps),
+                "wall_s": round(time.perf_counter() - wall_start, 3),
+                "train_s": round(meta["train_s"], 3),
+                "env_steps_per_s": iters * config.num_envs / seconds,
+                "updates_per_s": iters * config.updates_per_iter / seconds,
+                "critic_loss": float(metrics.critic_loss),
+                "actor_loss": float(metrics.actor_loss),
+                "q_mean": float(metrics.q_mean),
+                "episodes": int(metrics.episodes),
+                "episode_return": float(metrics.episode_return),
+                "reached_rate": float(metrics.reached_rate),
+                "held_rate": float(metrics.held_rate),
+                "final_distance_mm": float(metrics.final_distance) * 1e3,
+                "eval_reached_rate": "",
+                "eval_held_rate": "",
+                "eval_final_distance_mm": "",
+            }
+            if config.time_budget_s and meta["train_s"] >= config.time_budget_s:
+                stop["requested"] = True
+                echo(f"time budget of {config.time_budget_s:.0f}s of training reached: stopping")
+            final = chunk >= config.total_chunks or stop["requested"]
+            if (config.eval_every and chunk % config.eval_every == 0) or final:
+                start = time.perf_counter()
+                summary = eval_fn(state.learner.actor_params, jax.random.fold_in(eval_key, chunk)).summary()
+                meta["eval_s"] = meta.get("eval_s", 0.0) + time.perf_counter() - start
+                row.update(
+                    eval_reached_rate=summary["reached_rate"],
+                    eval_held_rate=summary["held_rate"],
+                    eval_final_distance_mm=summary["final_distance_mm_median"],
+                )
+                record = {"chunk": chunk, "env_steps": row["env_steps"], "wall_s": row["wall_s"], "train_s": row["train_s"], **summary}
+                meta["evals"].append(record)
+                success = min(summary["reached_rate"], summary["held_rate"])
+                if meta["first_success"] is None and success >= (config.stop_success or 0.95):
+                    meta["first_success"] = record
+                if config.stop_success > 0 and success >= config.stop_success:
+                    stop["requested"] = True
+                    echo(f"evaluation reached {success:.3f} >= {config.stop_success}: stopping")
+            logger.row(row)
+            echo(_progress_line(config, chunk, row))
+            meta["chunk"] = chunk
+            if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
+                checkpoints.save(chunk, state, _jsonable(meta))
+                last_saved = chunk
+        if chunk != last_saved:
+            checkpoints.save(chunk, state, _jsonable(meta))
+        summary = {
+            "run_dir": str(run_dir),
+            "device": jax.devices()[0].device_kind,
+            "chunks": chunk,
+            "env_steps": int(state.env_steps),
+            "compile_s": meta["compile_s"],
+            "train_s": meta["train_s"],
+            "eval_s": meta.get("eval_s", 0.0),
+            "wall_s": time.perf_counter() - wall_start,
+            "finished": chunk >= config.total_chunks or meta["first_success"] is not None,
+            "last_eval": meta["evals"][-1] if meta["evals"] else None,
+            "first_success": meta["first_success"],
+        }
+        export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
+        (run_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+        _plot_curve(run_dir)
+        return summary
+    finally:
+        if logger is not None:
+            logger.close()
+        checkpoints.close()
+        if previous_handler is not None:
+            signal.signal(signal.SIGINT, previous_handler)
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.generic,)):
+        return value.item()
+    return value
+
+
+def _plot_curve(run_dir: Path) -> None:
+    """learning_curve.png from log.csv: training return and success rates against env steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with open(run_dir / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    steps = np.array([float(r["env_steps"]) for r in rows]) / 1e6
+    fig, (ax_return, ax_success) = plt.subplots(1, 2, figsize=(11, 4))
+    ax_return.plot(steps, [float(r["episode_return"]) for r in rows])
+    ax_return.set(xlabel="env steps (millions)", ylabel="episode return (training episodes)")
+    for name, style in (("reached_rate", "-"), ("held_rate", "--")):
+        ax_success.plot(steps, [float(r[name]) for r in rows], style, label=f"train {name[:-5]}")
+    evals = [r for r in rows if r["eval_reached_rate"] != ""]
+    if evals:
+        eval_steps = np.array([float(r["env_steps"]) for r in evals]) / 1e6
+        ax_success.plot(eval_steps, [float(r["eval_reached_rate"]) for r in evals], "o-", label="eval reached")
+        ax_success.plot(eval_steps, [float(r["eval_held_rate"]) for r in evals], "s--", label="eval held")
+    ax_success.axhline(0.95, color="grey", lw=0.8)
+    ax_success.set(xlabel="env steps (millions)", ylabel="success rate at the radius", ylim=(0, 1.02))
+    ax_success.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(run_dir / "learning_curve.png", dpi=110)
+    plt.close(fig)

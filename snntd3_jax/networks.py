@@ -1,0 +1,95 @@
+"""The spiking actor network (SAN), the MLP baseline actor and the twin deep critic.
+
+Both actors share one interface, ``apply(params, obs, neuron) -> action``: obs (..., 18),
+``neuron`` a ``NeuronParams`` (ignored by the MLP), action (..., 3) in [-1, 1].
+
+The SAN (Park et al. 2025, after Akl et al. 2023): the two-neuron encoder turns 18 values
+into 36 input currents, injected unchanged at each of T timesteps; two hidden layers of IF
+neurons; three output neurons with an infinite threshold, whose membrane sums their weighted
+input spikes over the T timesteps without decay. The action is that final membrane
+potential divided by T (a rate) and squashed by tanh into the torque limits.
+
+Layers are simulated one after the other over the whole time window. For a feedforward
+network this is the same computation as stepping all layers together at each timestep
+(tests/test_networks.py checks it against such a loop) and gives larger matrix products.
+"""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+from snntd3_jax.spiking import NeuronParams, integrate_and_fire, two_neuron_encode
+
+
+class SpikingActor(nn.Module):
+    """Spiking actor network: 36 -> IF(hidden) -> IF(hidden) -> 3 non-spiking integrators."""
+
+    hidden: int = 256
+    timesteps: int = 5
+    action_size: int = 3
+    reset: str = "zero"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, neuron: NeuronParams, return_spikes: bool = False):
+        x = two_neuron_encode(obs)
+        current1 = nn.Dense(self.hidden, name="fc1")(x)
+        current1 = jnp.broadcast_to(current1, (self.timesteps,) + current1.shape)
+        spikes1 = integrate_and_fire(current1, neuron, self.reset)  # (T, ..., hidden)
+        spikes2 = integrate_and_fire(nn.Dense(self.hidden, name="fc2")(spikes1), neuron, self.reset)
+        output_current = nn.Dense(self.action_size, name="fc3")(spikes2)  # (T, ..., 3)
+        membrane = jnp.sum(output_current, axis=0)  # integrators: no decay, no reset
+        action = jnp.tanh(membrane / self.timesteps)
+        if return_spikes:
+            return action, {"spikes1": spikes1, "spikes2": spikes2, "output_membrane": jnp.cumsum(output_current, 0)}
+        return action
+
+
+class MLPActor(nn.Module):
+    """Non-spiking baseline of the same size: 36 -> ReLU(hidden) -> ReLU(hidden) -> tanh(3)."""
+
+    hidden: int = 256
+    action_size: int = 3
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, neuron: NeuronParams | None = None, return_spikes: bool = False):
+        x = two_neuron_encode(obs)
+        x = nn.relu(nn.Dense(self.hidden, name="fc1")(x))
+        hidden2 = nn.relu(nn.Dense(self.hidden, name="fc2")(x))
+        action = jnp.tanh(nn.Dense(self.action_size, name="fc3")(hidden2))
+        if return_spikes:
+            return action, {"activations1": x, "activations2": hidden2}
+        return action
+
+
+class Critic(nn.Module):
+    """One Q network over the 36 encoded state values and the 3 actions (39 inputs)."""
+
+    hidden: int = 256
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([two_neuron_encode(obs), action], axis=-1)
+        x = nn.relu(nn.Dense(self.hidden)(x))
+        x = nn.relu(nn.Dense(self.hidden)(x))
+        return nn.Dense(1)(x)[..., 0]
+
+
+class TwinCritic(nn.Module):
+    """The twin critics of TD3: returns (q1, q2), each (...)."""
+
+    hidden: int = 256
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array):
+        return Critic(self.hidden, name="q1")(obs, action), Critic(self.hidden, name="q2")(obs, action)
+
+
+def make_actor(kind: str, hidden: int = 256, timesteps: int = 5, reset: str = "zero") -> nn.Module:
+    """The actor named by ``kind``: ``"snn"`` (spiking) or ``"mlp"`` (baseline)."""
+    if kind == "snn":
+        return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset)
+    if kind == "mlp":
+        return MLPActor(hidden=hidden)
+    raise ValueError(f"actor must be 'snn' or 'mlp', got {kind!r}")

@@ -1,0 +1,125 @@
+"""One loader and one policy function for every consumer of a trained actor.
+
+``load_policy(path)`` accepts a policy directory (``policy.json`` + ``actor/``), a run
+directory (``config.json`` + ``checkpoints/``; the latest checkpoint's actor) or one step of
+it, and returns a ``Policy``: the deterministic actor as a jitted JAX function and as a plain
+numpy forward pass of the same weights.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from snntd3_jax.checkpoint import (
+    CheckpointError,
+    RunCheckpoints,
+    read_config,
+    read_policy_meta,
+    restore_policy_params,
+)
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.networks import make_actor
+from snntd3_jax.spiking import NeuronParams
+
+
+@dataclasses.dataclass
+class Policy:
+    config: TrainConfig
+    params: Any  # flax parameters of the actor
+    source: str  # where it was loaded from
+    info: dict
+
+    def __post_init__(self):
+        self.module = make_actor(self.config.actor, self.config.hidden, self.config.timesteps, self.config.reset)
+        self.neuron = NeuronParams(
+            threshold=jnp.float32(self.config.threshold),
+            surrogate_beta=jnp.float32(self.config.surrogate_beta),
+            leak=jnp.float32(self.config.leak),
+        )
+        self._jitted = jax.jit(lambda params, obs: self.module.apply(params, obs, self.neuron))
+
+    def apply(self, obs: jax.Array) -> jax.Array:
+        """Actions (..., 3) for observations (..., 18); jitted, on the default device."""
+        return self._jitted(self.params, obs)
+
+    def __call__(self, obs) -> np.ndarray:
+        """Batch-1 convenience for host loops: obs (18,) -> action (3,) as numpy."""
+        return np.asarray(self._jitted(self.params, jnp.asarray(obs, jnp.float32)))
+
+    def numpy_policy(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The same forward pass in plain numpy (float32): obs (..., 18) -> action (..., 3)."""
+        return numpy_forward(self.config, jax.device_get(self.params))
+
+
+def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndarray]:
+    """A numpy implementation of the actor; for the SAN the same IF dynamics as ``snntd3_jax.spiking``."""
+    p = params["params"]
+    w = {name: (np.asarray(p[name]["kernel"], np.float32), np.asarray(p[name]["bias"], np.float32)) for name in ("fc1", "fc2", "fc3")}
+    threshold, leak, steps = np.float32(config.threshold), np.float32(config.leak), config.timesteps
+    subtract = config.reset == "subtract"
+
+    def encode(obs):
+        obs = np.asarray(obs, np.float32)
+        return np.concatenate([np.maximum(obs, 0), np.maximum(-obs, 0)], axis=-1)
+
+    def if_layer(currents):  # currents: (T, ..., n)
+        membrane = np.zeros_like(currents[0])
+        spikes = np.empty_like(currents)
+        for t in range(currents.shape[0]):
+            membrane = leak * membrane + currents[t]
+            spikes[t] = membrane >= threshold
+            membrane = membrane - spikes[t] * threshold if subtract else membrane * (1 - spikes[t])
+        return spikes
+
+    def snn(obs):
+        current1 = encode(obs) @ w["fc1"][0] + w["fc1"][1]
+        spikes1 = if_layer(np.broadcast_to(current1, (steps,) + current1.shape))
+        spikes2 = if_layer(spikes1 @ w["fc2"][0] + w["fc2"][1])
+        membrane = (spikes2 @ w["fc3"][0] + w["fc3"][1]).sum(axis=0)
+        return np.tanh(membrane / steps)
+
+    def mlp(obs):
+        x = np.maximum(encode(obs) @ w["fc1"][0] + w["fc1"][1], 0)
+        x = np.maximum(x @ w["fc2"][0] + w["fc2"][1], 0)
+        return np.tanh(x @ w["fc3"][0] + w["fc3"][1])
+
+    return snn if config.actor == "snn" else mlp
+
+
+def template_params(config: TrainConfig):
+    """Parameters of the right shapes for ``config`` (a restore target)."""
+    module = make_actor(config.actor, config.hidden, config.timesteps, config.reset)
+    return module.init(jax.random.PRNGKey(0), jnp.zeros((1, 18), jnp.float32), NeuronParams.default())
+
+
+def load_policy(path: str | Path) -> Policy:
+    """Loads the actor from a policy, run or step directory; one-line ``CheckpointError`` otherwise."""
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(f"checkpoint not found: {path}")
+    if not path.is_dir():
+        raise CheckpointError(f"checkpoint must be a directory: {path}")
+    if (path / "policy.json").is_file():
+        meta = read_policy_meta(path)
+        config = read_config(path / "policy.json")
+        params = restore_policy_params(path, template_params(config))
+        return Policy(config=config, params=params, source=str(path), info=meta.get("info", {}))
+    step = None
+    run_dir = path
+    if not (path / "config.json").is_file() and (path.parent.parent / "config.json").is_file() and path.name.isdigit():
+        run_dir, step = path.parent.parent, int(path.name)
+    if (run_dir / "config.json").is_file() and (run_dir / "checkpoints").is_dir():
+        config = read_config(run_dir / "config.json")
+        checkpoints = RunCheckpoints(run_dir, read_only=True)
+        try:
+            params, meta = checkpoints.restore_actor(template_params(config), step)
+        finally:
+            checkpoints.close()
+        return Policy(config=config, params=params, source=str(path), info=meta)
+    raise CheckpointError(f"not a snntd3_jax checkpoint: {path} (no policy.json, and no config.json with checkpoints/)")

@@ -1,0 +1,139 @@
+"""TD3 (Fujimoto et al., ICML 2018): losses and updates over one named learner state.
+
+Twin critics with clipped double-Q targets, target-policy smoothing, delayed actor and
+target updates, Polyak averaging. Every scalar hyperparameter arrives as a traced array in
+``HyperParams``; the optimisers are built from them inside the traced update, so a scan can
+``vmap`` over learning rates too.
+"""
+
+from __future__ import annotations
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_sample
+from snntd3_jax.config import HyperParams
+from snntd3_jax.spiking import NeuronParams
+
+
+@struct.dataclass
+class LearnerState:
+    """Actor, critics, their targets and optimiser states."""
+
+    actor_params: dict
+    critic_params: dict
+    target_actor_params: dict
+    target_critic_params: dict
+    actor_opt_state: optax.OptState
+    critic_opt_state: optax.OptState
+    critic_updates: jax.Array  # () int32
+
+
+@struct.dataclass
+class UpdateInfo:
+    critic_loss: jax.Array  # ()
+    actor_loss: jax.Array  # ()
+    q_mean: jax.Array  # ()
+
+
+def neuron_params(hp: HyperParams) -> NeuronParams:
+    return NeuronParams(threshold=hp.threshold, surrogate_beta=hp.surrogate_beta, leak=hp.leak)
+
+
+def _adam(learning_rate):
+    return optax.adam(learning_rate)
+
+
+class TD3:
+    """TD3 around an actor and a twin critic (flax modules); all methods are pure."""
+
+    def __init__(self, actor: nn.Module, critic: nn.Module, policy_delay: int, batch_size: int):
+        self.actor = actor
+        self.critic = critic
+        self.policy_delay = int(policy_delay)
+        self.batch_size = int(batch_size)
+
+    def init(self, key: jax.Array, obs_size: int, action_size: int) -> LearnerState:
+        k_actor, k_critic = jax.random.split(key)
+        obs = jnp.zeros((1, obs_size), jnp.float32)
+        actor_params = self.actor.init(k_actor, obs, NeuronParams.default())
+        critic_params = self.critic.init(k_critic, obs, jnp.zeros((1, action_size), jnp.float32))
+        return LearnerState(
+            actor_params=actor_params,
+            critic_params=critic_params,
+            target_actor_params=actor_params,
+            target_critic_params=critic_params,
+            actor_opt_state=_adam(1.0).init(actor_params),
+            critic_opt_state=_adam(1.0).init(critic_params),
+            critic_updates=jnp.zeros((), jnp.int32),
+        )
+
+    def act(self, actor_params, obs, hp: HyperParams) -> jax.Array:
+        """The deterministic policy: actions (..., 3) in [-1, 1]."""
+        return self.actor.apply(actor_params, obs, neuron_params(hp))
+
+    def td_target(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams) -> jax.Array:
+        """Clipped double-Q target r + gamma (1 - terminal) min(Q1', Q2') at a smoothed target action."""
+        next_action = self.actor.apply(state.target_actor_params, batch.next_obs, neuron_params(hp))
+        noise = jnp.clip(hp.policy_noise * jax.random.normal(key, next_action.shape), -hp.noise_clip, hp.noise_clip)
+        next_action = jnp.clip(next_action + noise, -1.0, 1.0)
+        q1, q2 = self.critic.apply(state.target_critic_params, batch.next_obs, next_action)
+        return batch.reward + hp.gamma * (1.0 - batch.terminal) * jnp.minimum(q1, q2)
+
+    def critic_update(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams):
+        target = jax.lax.stop_gradient(self.td_target(state, batch, key, hp))
+
+        def loss_fn(params):
+            q1, q2 = self.critic.apply(params, batch.obs, batch.action)
+            return jnp.mean((q1 - target) ** 2) + jnp.mean((q2 - target) ** 2), jnp.mean(q1)
+
+        (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
+        updates, opt_state = _adam(hp.critic_lr).update(grads, state.critic_opt_state, state.critic_params)
+        state = state.replace(
+            critic_params=optax.apply_updates(state.critic_params, updates),
+            critic_opt_state=opt_state,
+            critic_updates=state.critic_updates + 1,
+        )
+        return state, loss, q_mean
+
+    def actor_update(self, state: LearnerState, batch: Transition, hp: HyperParams):
+        """Deterministic policy gradient on Q1, then Polyak averaging of both targets."""
+
+        def loss_fn(params):
+            action = self.actor.apply(params, batch.obs, neuron_params(hp))
+            q1, _ = self.critic.apply(state.critic_params, batch.obs, action)
+            return -jnp.mean(q1)
+
+        loss, grads = jax.value_and_grad(loss_fn)(state.actor_params)
+        updates, opt_state = _adam(hp.actor_lr).update(grads, state.actor_opt_state, state.actor_params)
+        actor_params = optax.apply_updates(state.actor_params, updates)
+        polyak = lambda online, target: hp.tau * online + (1.0 - hp.tau) * target  # noqa: E731
+        state = state.replace(
+            actor_params=actor_params,
+            actor_opt_state=opt_state,
+            target_actor_params=jax.tree.map(polyak, actor_params, state.target_actor_params),
+            target_critic_params=jax.tree.map(polyak, state.critic_params, state.target_critic_params),
+        )
+        return state, loss
+
+    def update(self, state: LearnerState, buffer: ReplayBuffer, key: jax.Array, hp: HyperParams, num_updates: int):
+        """``num_updates`` critic updates, with an actor and target update after every ``policy_delay``."""
+        blocks = num_updates // self.policy_delay
+
+        def block(state, key):
+            keys = jax.random.split(key, 2 * self.policy_delay)
+            losses, q_means = [], []
+            for i in range(self.policy_delay):
+                batch = buffer_sample(buffer, keys[2 * i], self.batch_size)
+                state, loss, q_mean = self.critic_update(state, batch, keys[2 * i + 1], hp)
+                losses.append(loss)
+                q_means.append(q_mean)
+            state, actor_loss = self.actor_update(state, batch, hp)
+            info = UpdateInfo(critic_loss=jnp.mean(jnp.stack(losses)), actor_loss=actor_loss, q_mean=jnp.mean(jnp.stack(q_means)))
+            return state, info
+
+        state, infos = jax.lax.scan(block, state, jax.random.split(key, blocks))
+        return state, jax.tree.map(jnp.mean, infos)

@@ -1,0 +1,179 @@
+"""The training run as pure functions over one named state.
+
+``make_train(config)`` returns a ``Trainer``. Its pieces are pure and jittable:
+
+- ``init(key, hp) -> TrainState``: networks, optimisers, envs, an empty replay buffer;
+- ``warmup(state, hp) -> state``: uniformly random actions to seed the buffer;
+- ``chunk(state, hp) -> (state, ChunkMetrics)``: ``lax.scan`` over ``iters_per_chunk``
+  iterations, each one env step in all ``num_envs`` envs followed by ``updates_per_iter``
+  gradient updates;
+- ``evaluate(actor_params, key, hp) -> EvalMetrics``;
+- ``train(key, hp) -> (state, ChunkMetrics per chunk)``: the whole run in one function, which
+  ``vmap`` turns into a scan over seeds and hyperparameters.
+
+The host loop (``snntd3_jax.loop``) only calls these between chunks to log and checkpoint.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from envs import EnvState, Reacher3D
+from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_add, buffer_init
+from snntd3_jax.config import HyperParams, TrainConfig
+from snntd3_jax.evaluation import EvalMetrics, evaluate_mjx
+from snntd3_jax.networks import TwinCritic, make_actor
+from snntd3_jax.td3 import TD3, LearnerState, UpdateInfo
+
+
+@struct.dataclass
+class TrainState:
+    """Everything that evolves during training (checkpointed whole)."""
+
+    learner: LearnerState
+    env_state: EnvState  # batched over num_envs
+    buffer: ReplayBuffer
+    key: jax.Array
+    iteration: jax.Array  # () int32, learning iterations done (after the warm-up)
+    env_steps: jax.Array  # () int32, env steps summed over envs, warm-up included
+
+
+@struct.dataclass
+class ChunkMetrics:
+    """Means over one chunk; episode figures over the episodes that ended in it."""
+
+    critic_loss: jax.Array
+    actor_loss: jax.Array
+    q_mean: jax.Array
+    episodes: jax.Array  # () episodes finished in the chunk
+    episode_return: jax.Array
+    reached_rate: jax.Array
+    held_rate: jax.Array
+    final_distance: jax.Array  # metres
+    env_steps: jax.Array  # () after the chunk
+    finite: jax.Array  # () bool: losses and all parameters finite
+
+
+def _all_finite(tree) -> jax.Array:
+    leaves = jax.tree.leaves(tree)
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+
+
+class Trainer:
+    """Binds a config to the env and the TD3 learner; see the module docstring."""
+
+    def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
+        self.config = config
+        self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius)
+        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset)
+        self.td3 = TD3(actor, TwinCritic(config.hidden), config.policy_delay, config.batch_size)
+
+    # -- state -------------------------------------------------------------------------
+    def init(self, key: jax.Array, hp: HyperParams) -> TrainState:
+        del hp  # the initial state does not depend on the hyperparameters
+        k_learner, k_env, key = jax.random.split(key, 3)
+        cfg = self.config
+        learner = self.td3.init(k_learner, self.env.observation_size, self.env.action_size)
+        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, cfg.num_envs))
+        buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size)
+        zero = jnp.zeros((), jnp.int32)
+        return TrainState(learner=learner, env_state=env_state, buffer=buffer, key=key, iteration=zero, env_steps=zero)
+
+    # -- acting ------------------------------------------------------------------------
+    def _collect(self, state: TrainState, hp: HyperParams, random_actions: bool):
+        """One env step in every env; the transitions go into the buffer."""
+        cfg = self.config
+        key, k_act = jax.random.split(state.key)
+        obs = state.env_state.obs
+        shape = (cfg.num_envs, self.env.action_size)
+        if random_actions:
+            action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
+        else:
+            action = self.td3.act(state.learner.actor_params, obs, hp)
+            action = jnp.clip(action + hp.exploration_noise * jax.random.normal(k_act, shape), -1.0, 1.0)
+        env_state = jax.vmap(self.env.step)(state.env_state, action)
+        transition = Transition(
+            obs=obs,
+            action=action,
+            reward=env_state.reward,
+            next_obs=env_state.final_obs,
+            terminal=env_state.done.astype(jnp.float32),
+        )
+        state = state.replace(
+            env_state=env_state,
+            buffer=buffer_add(state.buffer, transition),
+            key=key,
+            env_steps=state.env_steps + cfg.num_envs,
+        )
+        return state, _episode_sums(env_state)
+
+    def warmup(self, state: TrainState, hp: HyperParams) -> TrainState:
+        """``warmup_iters`` env steps in every env under uniformly random actions."""
+        if self.config.warmup_iters == 0:
+            return state
+        state, _ = jax.lax.scan(
+            lambda s, _: self._collect(s, hp, random_actions=True), state, None, length=self.config.warmup_iters
+        )
+        return state
+
+    # -- learning ----------------------------------------------------------------------
+    def iteration(self, state: TrainState, hp: HyperParams):
+        state, episode_sums = self._collect(state, hp, random_actions=False)
+        key, k_update = jax.random.split(state.key)
+        learner, info = self.td3.update(state.learner, state.buffer, k_update, hp, self.config.updates_per_iter)
+        state = state.replace(learner=learner, key=key, iteration=state.iteration + 1)
+        return state, (info, episode_sums)
+
+    def chunk(self, state: TrainState, hp: HyperParams):
+        """``iters_per_chunk`` iterations in one ``lax.scan``; returns (state, ChunkMetrics)."""
+        state, (info, sums) = jax.lax.scan(
+            lambda s, _: self.iteration(s, hp), state, None, length=self.config.iters_per_chunk
+        )
+        info = jax.tree.map(jnp.mean, info)
+        sums = jax.tree.map(jnp.sum, sums)
+        count = jnp.maximum(sums["episodes"], 1.0)
+        metrics = ChunkMetrics(
+            critic_loss=info.critic_loss,
+            actor_loss=info.actor_loss,
+            q_mean=info.q_mean,
+            episodes=sums["episodes"],
+            episode_return=sums["episode_return"] / count,
+            reached_rate=sums["reached"] / count,
+            held_rate=sums["held"] / count,
+            final_distance=sums["final_distance"] / count,
+            env_steps=state.env_steps,
+            finite=_all_finite((info, state.learner.actor_params, state.learner.critic_params)),
+        )
+        return state, metrics
+
+    def evaluate(self, actor_params, key: jax.Array, hp: HyperParams, episodes: int | None = None) -> EvalMetrics:
+        """The deterministic policy on ``episodes`` fresh random targets."""
+        episodes = episodes or self.config.eval_episodes
+        return evaluate_mjx(self.env, lambda obs: self.td3.act(actor_params, obs, hp), key, episodes)
+
+    def train(self, key: jax.Array, hp: HyperParams):
+        """The whole run: init, warm-up, ``total_chunks`` chunks. Returns (state, metrics per chunk)."""
+        state = self.warmup(self.init(key, hp), hp)
+        return jax.lax.scan(lambda s, _: self.chunk(s, hp), state, None, length=self.config.total_chunks)
+
+
+def _episode_sums(env_state: EnvState) -> dict[str, jax.Array]:
+    done = env_state.episode_done.astype(jnp.float32)
+    last = env_state.last_episode
+    return {
+        "episodes": jnp.sum(done),
+        "episode_return": jnp.sum(done * last.episode_return),
+        "reached": jnp.sum(done * last.reached),
+        "held": jnp.sum(done * last.held),
+        "final_distance": jnp.sum(done * last.distance),
+    }
+
+
+def make_train(config: TrainConfig, env: Reacher3D | None = None) -> Trainer:
+    """The training functions for ``config`` (see the module docstring)."""
+    return Trainer(config, env)
+
+
+__all__ = ["ChunkMetrics", "TrainState", "Trainer", "UpdateInfo", "make_train"]

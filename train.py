@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""Train a spiking actor network (or the MLP baseline) with TD3 on the MJX reacher.
+
+    python train.py --num-envs 256                 # the GPU run
+    python train.py --resume runs/snn_seed0        # continue a run from its last checkpoint
+    python train.py --sweep "seed=0,1,2 actor_lr=1e-4,3e-4"   # one vmapped scan
+
+Every field of snntd3_jax.config.TrainConfig is an option (underscores become dashes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from snntd3_jax.config import TrainConfig
+
+CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract")}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False
+    )
+    docs = TrainConfig.field_docs()
+    for field in dataclasses.fields(TrainConfig):
+        kind = {"int": int, "float": float, "str": str}[field.type if isinstance(field.type, str) else field.type.__name__]
+        parser.add_argument(
+            "--" + field.name.replace("_", "-"),
+            type=kind,
+            default=None,
+            choices=CHOICES.get(field.name),
+            metavar=None if field.name in CHOICES else field.name.upper(),
+            help=f"{docs.get(field.name, '')} (default: {field.default})",
+        )
+    parser.add_argument("--out", type=Path, default=None, help="run directory (default: runs/<actor>_seed<seed>)")
+    parser.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                        help="continue the run in DIR from its latest checkpoint (its config.json; options given here override it)")
+    parser.add_argument("--sweep", type=str, default=None, metavar='"KEY=V1,V2 ..."',
+                        help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.sweep)")
+    parser.add_argument("--no-compile-cache", action="store_true", help="do not use the persistent XLA compilation cache")
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    overrides = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if getattr(args, f.name) is not None}
+    if args.resume is not None:
+        from snntd3_jax.checkpoint import read_config
+
+        base = read_config(args.resume / "config.json")
+        return dataclasses.replace(base, **overrides)
+    return TrainConfig(**overrides)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from snntd3_jax.checkpoint import CheckpointError
+
+    try:
+        config = config_from_args(args)
+    except (ValueError, CheckpointError) as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
+
+    from snntd3_jax import runtime
+
+    runtime.configure(config.matmul_precision, compilation_cache=not args.no_compile_cache)
+    from snntd3_jax.loop import TrainingDiverged, run_training
+
+    if args.sweep is not None:
+        from snntd3_jax.sweep import SweepError, run_sweep
+
+        out = args.out or Path("runs") / f"sweep_{config.actor}"
+        try:
+            run_sweep(config, args.sweep, out)
+        except SweepError as err:
+            print(f"train.py: error: {err}", file=sys.stderr)
+            return 2
+        return 0
+
+    run_dir = args.resume or args.out or Path("runs") / f"{config.actor}_seed{config.seed}"
+    try:
+        summary = run_training(config, run_dir, resume=args.resume is not None)
+    except TrainingDiverged as err:
+        print(f"train.py: training stopped: {err}", file=sys.stderr)
+        return 3
+    except CheckpointError as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
+    last = summary["last_eval"] or {}
+    print(
+        f"done: {summary['env_steps']:,} env steps in {summary['wall_s']:.0f}s "
+        f"(compile {summary['compile_s']:.0f}s); last evaluation: reached {last.get('reached_rate', float('nan')):.3f}, "
+        f"held {last.get('held_rate', float('nan')):.3f} on {last.get('episodes', 0)} targets; "
+        f"policy in {Path(summary['run_dir']) / 'policy'}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
