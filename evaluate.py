@@ -17,7 +17,6 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering for --video
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.video is not None:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; must precede `import mujoco`
     if args.episodes < 1:
         print("evaluate.py: error: --episodes must be >= 1", file=sys.stderr)
         return 2

@@ -58,7 +58,12 @@ class FusionParams:
     gyr_noise: float = 0.003  # Kalman: gyroscope white noise + unmodelled rate error, rad/s
     acc_noise: float = 0.01  # Kalman: noise of the low-passed gravity direction, rad
     bias_walk: float = 1e-5  # Kalman: random walk of the gyroscope bias, rad/s/sqrt(s)
-    bias_prior: float = 0.1  # Kalman: prior std of the bias when none is given, rad/s
+    # Kalman: prior std of the bias when none is given, rad/s. Kept modest on purpose: the
+    # gravity measurement is low-passed, so it shows a bias-induced drift only with a lag of
+    # about tau_acc_s, and a filter free to move the bias fast would chase that lag (a
+    # tumbling test body drifted by 1.7 degrees with 0.1 rad/s, 0.14 with 0.01). The rest
+    # measurement still pulls a larger bias in within seconds.
+    bias_prior: float = 0.01
     bias_prior_given: float = 0.005  # Kalman: prior std of a given bias (calibration), rad/s
     rest_bias_noise: float = 0.003  # Kalman: noise of the rest measurement of the bias, rad/s
     rest_bias_tau_s: float = 1.0  # complementary: time constant of the bias average at rest, s

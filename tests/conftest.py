@@ -1,0 +1,31 @@
+"""Shared test settings: CPU-sized, float32 matmuls, offscreen rendering."""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+jax.config.update("jax_default_matmul_precision", "highest")
+
+
+@pytest.fixture(scope="session")
+def mjx_env():
+    import envs
+
+    return envs.Reacher3D()
+
+
+def tiny_config(**overrides):
+    """A TrainConfig small enough to compile and run in seconds on a CPU."""
+    from snntd3_jax.config import TrainConfig
+
+    values = dict(
+        num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=2, buffer_size=256,
+        warmup_steps=16, iters_per_chunk=4, total_steps=16 + 4 * 4 * 3, eval_every=2, eval_episodes=4,
+        checkpoint_every=1, episode_length=20,
+    )
+    values.update(overrides)
+    return TrainConfig(**values)
