@@ -55,7 +55,9 @@ def test_reference_pose_is_the_rest_pose(biased):
     q = estimate_orientation(rec.gyr, rec.acc, rec.rate_hz, gyro_bias=cal.gyro_bias)
     with_estimate = calibrate(rec, q)
     assert np.rad2deg(Q.angle_between(with_estimate.reference_quat, truth.pose_quat[0])) < 0.5
-    np.testing.assert_allclose(cal.gravity / np.linalg.norm(cal.gravity), Q.rotate(Q.conjugate(truth.pose_quat[0]), [0, 0, 1]), atol=0.01)
+    np.testing.assert_allclose(
+        cal.gravity / np.linalg.norm(cal.gravity), Q.rotate(Q.conjugate(truth.pose_quat[0]), [0, 0, 1]), atol=0.01
+    )
 
 
 def test_no_rest_period_is_a_one_line_error():

@@ -106,6 +106,7 @@ def test_si_csv_columns_in_any_order(tmp_path):
 
 
 def test_broad_excerpt_reads():
+    pytest.importorskip("h5py")
     rec = load_recording(BROAD_EXCERPT)
     assert rec.fmt == "broad" and rec.rate_hz == 50.0 and rec.n == 3500
     assert rec.quat.shape == (3500, 4) and rec.movement.dtype == bool and 0 < rec.movement.sum() < rec.n
@@ -135,7 +136,10 @@ def test_unrecognised_header(tmp_path):
 
 def test_missing_columns(myo_lines, tmp_path):
     header = myo_lines[0].replace(",gyroscope_z", "")
-    body = [",".join(c for i, c in enumerate(line.split(",")) if i != MYO_COLUMNS.index("gyroscope_z")) for line in myo_lines[1:]]
+    body = [
+        ",".join(c for i, c in enumerate(line.split(",")) if i != MYO_COLUMNS.index("gyroscope_z"))
+        for line in myo_lines[1:]
+    ]
     assert_one_line_error(write(tmp_path, [header] + body), "missing column", "gyroscope_z")
     si = ["t,gyr_x,gyr_y,gyr_z,acc_x,acc_y", "0,0,0,0,0,9.81"]
     assert_one_line_error(write(tmp_path, si, "si.csv"), "missing column", "acc_z")
@@ -196,6 +200,13 @@ def test_wrong_units(tmp_path):
     gyr[40:60, 2] = 120.0  # deg/s written as rad/s
     in_deg = write_si_csv(tmp_path / "deg.csv", t, gyr, np.tile([0.0, 0.0, 9.81], (n, 1)))
     assert_one_line_error(in_deg, "gyroscope reaches 120 rad/s", "wrong units")
+
+
+def test_timestamps_in_the_wrong_unit(myo_lines, tmp_path):
+    lines = [myo_lines[0]] + [
+        set_field(line, "timestamp", str(int(field(line, "timestamp")) // 1000)) for line in myo_lines[1:]
+    ]  # milliseconds where microseconds belong
+    assert_one_line_error(write(tmp_path, lines), "sampling rate of 5.002e+04 Hz is implausible", "wrong unit")
 
 
 def test_broad_file_problems(tmp_path):

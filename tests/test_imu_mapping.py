@@ -19,7 +19,7 @@ def test_pose_maps_to_the_spherical_target():
     expect = SHOULDER + 0.15 * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     np.testing.assert_allclose(target, expect, atol=1e-12)
     # azimuth is the yaw and elevation the negative pitch of the forearm
-    roll, pitch, yaw = Q.to_euler(q[0])
+    _, pitch, yaw = Q.to_euler(q[0])
     got_az, got_el = forearm_angles(q)
     assert (got_az[0], got_el[0]) == pytest.approx((yaw, -pitch))
 
@@ -65,7 +65,9 @@ def test_clamps_at_each_boundary():
 
 def test_gains_and_offsets():
     q = pose_quaternion(np.deg2rad(20.0), np.deg2rad(10.0), 0.0)[None]
-    t = orientation_to_targets(q, radius=0.15, azimuth_gain=2.0, azimuth_offset=np.deg2rad(5.0), elevation_offset=np.deg2rad(10.0))[0]
+    t = orientation_to_targets(
+        q, radius=0.15, azimuth_gain=2.0, azimuth_offset=np.deg2rad(5.0), elevation_offset=np.deg2rad(10.0)
+    )[0]
     d = t - SHOULDER
     assert np.rad2deg(np.arctan2(d[1], d[0])) == pytest.approx(45.0)
     assert np.rad2deg(np.arcsin(d[2] / 0.15)) == pytest.approx(20.0)

@@ -14,7 +14,9 @@ def random_quats():
 
 def test_rotation_matches_matrix_and_sandwich_product(random_quats):
     v = np.random.default_rng(1).normal(size=(500, 3))
-    sandwich = Q.multiply(Q.multiply(random_quats, np.concatenate([np.zeros((500, 1)), v], axis=1)), Q.conjugate(random_quats))
+    sandwich = Q.multiply(
+        Q.multiply(random_quats, np.concatenate([np.zeros((500, 1)), v], axis=1)), Q.conjugate(random_quats)
+    )
     np.testing.assert_allclose(Q.rotate(random_quats, v), sandwich[:, 1:], atol=1e-12)
     np.testing.assert_allclose(np.einsum("nij,nj->ni", Q.to_matrix(random_quats), v), sandwich[:, 1:], atol=1e-12)
 

@@ -20,7 +20,7 @@ class IkPdController:
 
     From the obs: q = atan2(sin q, cos q), qdot = obs[6:9] / 0.1, target = shoulder + 0.21 *
     obs[9:12]. The yaw faces the target; shoulder and elbow solve the planar two-link problem
-    (0.1 m and 0.11 m, elbow up). Torque = kp (q_des - q) - kd qdot + gravity load (from a
+    (0.1 m and 0.11 m). Torque = kp (q_des - q) - kd qdot + gravity load (from a
     private MjData of the same model), sent as action = torque / gear.
     """
 
@@ -29,23 +29,42 @@ class IkPdController:
         self.data = mujoco.MjData(self.model)
         self.kp, self.kd = kp, kd
         self.gear = float(self.model.actuator_gear[0, 0])
+        self.branch = -1.0  # elbow up
 
     def __call__(self, obs):
         obs = np.asarray(obs, dtype=float)
         q = np.arctan2(obs[3:6], obs[0:3])
         qdot = obs[6:9] / task.VELOCITY_SCALE
-        d = obs[9:12] * task.REACH
-        rho, h = np.hypot(d[0], d[1]), d[2]
-        l1, l2 = task.LINK1_LENGTH, task.FINGERTIP_OFFSET
-        bend = -np.arccos(np.clip((rho**2 + h**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0))
-        lift = np.arctan2(h, rho) - np.arctan2(l2 * np.sin(bend), l1 + l2 * np.cos(bend))
-        error = np.array([np.arctan2(d[1], d[0]), -lift, -bend]) - q
+        q_des = self.inverse_kinematics(obs[9:12] * task.REACH)
+        error = q_des - q
         error[0] = (error[0] + np.pi) % (2 * np.pi) - np.pi
         self.data.qpos[:] = q
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         torque = self.kp * error - self.kd * qdot + self.data.qfrc_bias
         return np.clip(torque / self.gear, -1.0, 1.0).astype(np.float32)
+
+    def inverse_kinematics(self, d):
+        """Joint angles (3,) putting the fingertip at d (3,) m from the shoulder.
+
+        Elbow up (clear of the floor) unless a high target would push the shoulder past its
+        limit (+-1.9 rad), then elbow down; a hysteresis band keeps the arm from flipping back
+        and forth between the two branches."""
+        rho, h = np.hypot(d[0], d[1]), d[2]
+        l1, l2 = task.LINK1_LENGTH, task.FINGERTIP_OFFSET
+        cos_bend = np.clip((rho**2 + h**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+
+        def solve(branch):
+            bend = branch * np.arccos(cos_bend)
+            lift = np.arctan2(h, rho) - np.arctan2(l2 * np.sin(bend), l1 + l2 * np.cos(bend))
+            return np.array([np.arctan2(d[1], d[0]), -lift, -bend])
+
+        up = solve(-1.0)
+        if abs(up[1]) > 1.8:
+            self.branch = 1.0
+        elif abs(up[1]) < 1.6:
+            self.branch = -1.0
+        return up if self.branch < 0 else solve(1.0)
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +155,9 @@ def test_video_of_a_short_replay(tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
     t = np.arange(0.0, 0.3, 0.02)
     targets = np.tile([0.12, 0.05, 0.1], (len(t), 1))
-    result = replay(IkPdController(), t, targets, [], video_path=tmp_path / "replay.gif", video_fps=10, video_size=(160, 120))
+    result = replay(
+        IkPdController(), t, targets, [], video_path=tmp_path / "replay.gif", video_fps=10, video_size=(160, 120)
+    )
     if any("video stopped" in w for w in result.warnings):
         pytest.skip(f"no offscreen OpenGL here: {result.warnings}")
     from PIL import Image

@@ -71,8 +71,8 @@ def test_ground_flag_fires_when_driven_into_the_floor(mjx_env):
 
 
 def test_self_flag_fires_in_a_self_colliding_pose(mjx_env):
-    # upper arm straight up, elbow folded down: link 2 comes back onto the base column
-    pose = np.array([0.0, -np.pi / 2, 2.8])
+    # upper arm raised 50 degrees, elbow folded fully: link 2 comes back onto the base column
+    pose = np.array([0.0, -0.9, 2.8])
     elbow, tip = task.forward_kinematics(pose, np)
     assert task.link2_base_distance(elbow, tip, np) < task.BASE_RADIUS + task.LINK_RADIUS
     state = mjx_env.reset_to(pose, np.zeros(3), [0.1, 0.0, 0.15])

@@ -18,11 +18,11 @@ from snntd3_jax.imu.metrics import orientation_errors, rms_error_deg
 from snntd3_jax.imu.pipeline import ImuTargets, imu_targets
 from snntd3_jax.imu.plot import plot_replay
 from snntd3_jax.imu.recording import ImuFormatError, Recording, resample
+
 # the function shadows its module's name here; import the module's other names with
 # ``from snntd3_jax.imu.replay import ReplayResult``
 from snntd3_jax.imu.replay import ReplayResult, replay
 from snntd3_jax.imu.synthetic import SyntheticConfig, SyntheticTruth, synthetic_recording
-
 
 __all__ = [
     "Calibration",

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from snntd3_jax.imu import quaternion as Q
-from snntd3_jax.imu.fusion import FusionParams, rest_windows
+from snntd3_jax.imu.fusion import DEFAULT_PARAMS, FusionParams, rest_windows
 from snntd3_jax.imu.recording import ImuFormatError, Recording
 
 
@@ -32,7 +32,7 @@ class Calibration:
     rest_end_s: float
 
 
-def first_rest(rec: Recording, min_rest_s: float = 1.0, params: FusionParams = FusionParams()):
+def first_rest(rec: Recording, min_rest_s: float = 1.0, params: FusionParams = DEFAULT_PARAMS):
     """(start, stop) sample indices of the first period of at least ``min_rest_s`` of rest.
 
     Rest means the RMS deviation of the gyroscope and of the accelerometer from their means
@@ -40,7 +40,7 @@ def first_rest(rec: Recording, min_rest_s: float = 1.0, params: FusionParams = F
     filters use); the period runs from the first still window to where stillness ends.
     Raises ``CalibrationError`` if there is none.
     """
-    window = max(2, int(round(min_rest_s * rec.rate_hz)))
+    window = max(2, round(min_rest_s * rec.rate_hz))
     test = dataclasses.replace(params, rest_window_s=window / rec.rate_hz)
     still, _ = rest_windows(rec.gyr, rec.acc, rec.rate_hz, test)
     hits = np.flatnonzero(still)
@@ -56,7 +56,9 @@ def first_rest(rec: Recording, min_rest_s: float = 1.0, params: FusionParams = F
     return first - window + 1, end + 1
 
 
-def calibrate(rec: Recording, quat=None, *, min_rest_s: float = 1.0, params: FusionParams = FusionParams()) -> Calibration:
+def calibrate(
+    rec: Recording, quat=None, *, min_rest_s: float = 1.0, params: FusionParams = DEFAULT_PARAMS
+) -> Calibration:
     """Gyroscope bias and reference pose from the first rest period of ``rec``.
 
     ``quat`` (N, 4), an orientation estimate of ``rec``, gives the reference pose as its mean

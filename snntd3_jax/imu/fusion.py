@@ -73,6 +73,9 @@ class FusionParams:
     rest_max_rate: float = math.radians(3.0)  # rest: |mean rate - bias| must stay below this, rad/s
 
 
+DEFAULT_PARAMS = FusionParams()
+
+
 def _butterworth2(tau_s: float, dt: float):
     """Coefficients (b0, b1, b2, a1, a2) of a 2nd-order Butterworth low-pass, bilinear transform.
 
@@ -86,7 +89,7 @@ def _butterworth2(tau_s: float, dt: float):
     return b0, 2.0 * b0, b0, 2.0 * (c * c - 1.0) / d, (1.0 - math.sqrt(2.0) * c + c * c) / d
 
 
-def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = FusionParams()):
+def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = DEFAULT_PARAMS):
     """(still, mean_gyr): causal rest detection over a sliding window.
 
     ``still[k]`` (N,) is True when, over the ``rest_window_s`` ending at sample k, the RMS
@@ -96,7 +99,7 @@ def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = FusionParams()
     """
     gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
     n = len(gyr)
-    w = max(2, int(round(params.rest_window_s * rate_hz)))
+    w = max(2, round(params.rest_window_s * rate_hz))
     still = np.zeros(n, dtype=bool)
     mean_gyr = np.zeros((n, 3))
     if n < w:
@@ -118,7 +121,7 @@ def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = FusionParams()
 
 def _initial_tilt(acc, rate_hz):
     """Tilt quaternion from the mean accelerometer of the first 0.1 s."""
-    m = max(1, int(round(0.1 * rate_hz)))
+    m = max(1, round(0.1 * rate_hz))
     return Q.from_tilt(np.mean(acc[:m], axis=0))
 
 
@@ -159,7 +162,9 @@ class _Strapdown:
         """Feeds one accelerometer sample (body frame); returns the low-passed gravity (strapdown frame)."""
         b0, b1, b2, a1, a2 = self.coef
         x0 = self.to_frame(acc)
-        y0 = tuple(b0 * p + b1 * q + b2 * r - a1 * s - a2 * u for p, q, r, s, u in zip(x0, self.x1, self.x2, self.y1, self.y2))
+        y0 = tuple(
+            b0 * p + b1 * q + b2 * r - a1 * s - a2 * u for p, q, r, s, u in zip(x0, self.x1, self.x2, self.y1, self.y2)
+        )
         self.x2, self.x1, self.y2, self.y1 = self.x1, x0, self.y1, y0
         return y0
 
@@ -218,7 +223,7 @@ def _inclination_error(q_inc, lp):
     return ay / s * ang, -ax / s * ang
 
 
-def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = FusionParams()):
+def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
     """Complementary fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
     gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
     n, dt = len(gyr), 1.0 / rate_hz
@@ -241,7 +246,7 @@ def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams
     return out
 
 
-def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = FusionParams()):
+def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
     """Error-state Kalman fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
     gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
     n, dt = len(gyr), 1.0 / rate_hz
@@ -338,7 +343,7 @@ def estimate_orientation(gyr, acc, rate_hz: float, method: str = "kalman", *, gy
         raise ValueError("gyr and acc must be finite (load files with load_recording, which bridges NaN)")
     if not rate_hz > 0:
         raise ValueError(f"rate_hz must be positive, got {rate_hz}")
-    params = FusionParams() if params is None else params
+    params = DEFAULT_PARAMS if params is None else params
     if method == "kalman":
         return kalman(gyr, acc, rate_hz, gyro_bias, params)
     if method == "complementary":

@@ -32,7 +32,7 @@ def detect_holds(
         gyr = gyr - np.asarray(gyro_bias, dtype=float)
     speed = np.linalg.norm(gyr, axis=1)
     dt = float(np.median(np.diff(t)))
-    width = max(1, int(round(smooth_s / dt)))
+    width = max(1, round(smooth_s / dt))
     if width > 1:
         kernel = np.ones(width) / width
         # edge-padded so the ends are not pulled towards zero

@@ -89,7 +89,9 @@ def detect_format(path) -> str:
     if "t" in header and any(c.startswith("gyr_") for c in header):
         return "si"
     shown = ",".join(header)[:80]
-    raise ImuFormatError(path, f"unrecognised CSV header '{shown}': expected Myo (timestamp,gyroscope_x,...) or SI (t,gyr_x,...) columns")
+    raise ImuFormatError(
+        path, f"unrecognised CSV header '{shown}': expected Myo (timestamp,gyroscope_x,...) or SI (t,gyr_x,...) columns"
+    )
 
 
 # -- CSV parsing -------------------------------------------------------------------------
@@ -155,7 +157,9 @@ def read_si_csv(path, *, rate_hz=None, limits: Limits | None = None) -> Recordin
         missing = [c for c in SI_QUAT_COLUMNS if c not in cols]
         raise ImuFormatError(path, f"quaternion columns incomplete, missing: {', '.join(missing)}")
     quat = np.stack([cols[c] for c in SI_QUAT_COLUMNS], axis=1) if present else None
-    return from_samples(cols["t"], gyr, acc, quat, source=str(path), fmt="si", rate_hz=rate_hz, limits=limits or Limits())
+    return from_samples(
+        cols["t"], gyr, acc, quat, source=str(path), fmt="si", rate_hz=rate_hz, limits=limits or Limits()
+    )
 
 
 def read_broad(path, *, rate_hz=None, limits: Limits | None = None) -> Recording:

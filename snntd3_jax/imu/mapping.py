@@ -100,4 +100,6 @@ def orientation_to_targets(
     target at ``radius`` m from the shoulder, clamped into the trained workspace.
     """
     az, el = forearm_angles(quat, reference_quat, forearm_axis)
-    return spherical_to_target(radius, _wrap(azimuth_offset + azimuth_gain * az), elevation_offset + elevation_gain * el)
+    return spherical_to_target(
+        radius, _wrap(azimuth_offset + azimuth_gain * az), elevation_offset + elevation_gain * el
+    )

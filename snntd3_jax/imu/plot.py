@@ -33,7 +33,9 @@ def plot_replay(result: ReplayResult, path=None, *, title: str | None = None) ->
     ax_pos.legend(ncol=3, fontsize=8, loc="upper right")
     err_mm = 1e3 * s.error
     ax_err.semilogy(s.t, np.maximum(err_mm, 1e-2), color="k", lw=0.8)
-    ax_err.axhline(1e3 * result.success_radius_m, color="tab:red", lw=1.0, ls=":", label=f"{1e3 * result.success_radius_m:g} mm")
+    ax_err.axhline(
+        1e3 * result.success_radius_m, color="tab:red", lw=1.0, ls=":", label=f"{1e3 * result.success_radius_m:g} mm"
+    )
     ax_err.set_ylabel("tracking error (mm)")
     ax_err.set_xlabel("time (s)")
     ax_err.legend(fontsize=8, loc="upper right")

@@ -158,7 +158,9 @@ def _bridge_nan(source, t, values, limits, notes):
             )
         if start == 0 or stop == len(t):
             keep[start:stop] = False  # nothing to interpolate from on one side: trim
-            notes.append(f"trimmed {stop - start} row(s) without valid values at the {'start' if start == 0 else 'end'}")
+            notes.append(
+                f"trimmed {stop - start} row(s) without valid values at the {'start' if start == 0 else 'end'}"
+            )
         else:
             n_interior += 1
             n_rows += stop - start
@@ -176,12 +178,14 @@ def _check_units(source, gyr, acc, limits):
     norm = np.median(np.linalg.norm(acc, axis=1))
     if not 0.5 * GRAVITY < norm < 2.0 * GRAVITY:
         raise ImuFormatError(
-            source, f"median accelerometer magnitude is {norm:.3g} m/s^2, not near 9.81: wrong units (g instead of m/s^2?)"
+            source,
+            f"median accelerometer magnitude is {norm:.3g} m/s^2, not near 9.81: wrong units (g instead of m/s^2?)",
         )
     peak = float(np.max(np.abs(gyr)))
     if peak > limits.max_gyr:
         raise ImuFormatError(
-            source, f"gyroscope reaches {peak:.4g} rad/s, above {limits.max_gyr:g}: wrong units (deg/s instead of rad/s?)"
+            source,
+            f"gyroscope reaches {peak:.4g} rad/s, above {limits.max_gyr:g}: wrong units (deg/s instead of rad/s?)",
         )
 
 
@@ -246,7 +250,8 @@ def from_samples(
     (N, 4) w, x, y, z or None; movement (N,) bool or None. Repeated timestamps are dropped,
     short gaps and short NaN runs are interpolated and leading or trailing NaN rows trimmed
     (each reported in ``warnings``); backwards timestamps, long gaps, long NaN runs, long
-    saturation and implausible units raise ``ImuFormatError``. The uniform clock runs at
+    saturation, implausible units and implausible sampling rates (outside 1 Hz to 10 kHz)
+    raise ``ImuFormatError``. The uniform clock runs at
     ``rate_hz`` or, by default, at the mean rate of the timestamps (snapped to a whole
     number of Hz when within 1 %); gyroscope and accelerometer are interpolated linearly
     onto it, quaternions by normalised lerp.
@@ -278,6 +283,10 @@ def from_samples(
     _check_saturation(source, t, gyr, acc, limits, notes)
 
     auto_rate, uniform = _uniform_rate(t)
+    if not 1.0 <= auto_rate <= 10_000.0:
+        raise ImuFormatError(
+            source, f"sampling rate of {auto_rate:.4g} Hz is implausible: timestamps in the wrong unit?"
+        )
     t0 = float(t[0])
     if rate_hz is None and uniform:
         rate_hz, t_new = auto_rate, t - t0
@@ -334,7 +343,7 @@ def resample(rec: Recording, rate_hz: float, antialias: bool = True) -> Recordin
     signals = np.concatenate([rec.gyr, rec.acc], axis=1)
     if antialias:
         integral = _cumulative_integral(rec.t, signals)
-        at = lambda times: np.stack([np.interp(times, rec.t, integral[:, i]) for i in range(6)], axis=1)  # noqa: E731
+        at = lambda times: np.stack([np.interp(times, rec.t, integral[:, i]) for i in range(6)], axis=1)
         out = (at(t_new) - at(t_new - period)) / period
     else:
         out = np.stack([np.interp(t_new, rec.t, signals[:, i]) for i in range(6)], axis=1)

@@ -20,9 +20,8 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -174,7 +173,9 @@ def replay(
     targets_t = np.asarray(targets_t, dtype=float).reshape(-1)
     targets_xyz = np.asarray(targets_xyz, dtype=float)
     if targets_xyz.shape != (len(targets_t), 3) or len(targets_t) < 2:
-        raise ValueError(f"need targets_t (M,) and targets_xyz (M, 3) with M >= 2, got {targets_t.shape} and {targets_xyz.shape}")
+        raise ValueError(
+            f"need targets_t (M,) and targets_xyz (M, 3) with M >= 2, got {targets_t.shape} and {targets_xyz.shape}"
+        )
     if np.any(np.diff(targets_t) <= 0):
         raise ValueError("targets_t must be strictly increasing")
     holds = np.asarray(holds, dtype=float).reshape(-1, 2)
@@ -206,7 +207,7 @@ def replay(
     t = targets_t[0] + control_dt * np.arange(n_steps + 1)
     target = zero_order_hold(targets_t, targets_xyz, t)
 
-    writer, frame_every = None, max(1, int(round(1.0 / (video_fps * control_dt))))
+    writer, frame_every = None, max(1, round(1.0 / (video_fps * control_dt)))
     if video_path is not None:
         if getattr(base, "render_mode", None) != "rgb_array":
             notes.append("video not written: the environment was not made with render_mode='rgb_array'")
@@ -221,7 +222,7 @@ def replay(
         nonlocal writer
         try:
             writer.append(base.render())
-        except Exception as err:  # no GL context, full disk, ...
+        except Exception as err:  # noqa: BLE001 - no GL context, full disk, ...
             reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             notes.append(f"video stopped: {reason}")
             writer = None

@@ -24,7 +24,7 @@ import numpy as np
 
 from snntd3_jax.imu import quaternion as Q
 from snntd3_jax.imu.io import MYO_ACC_RANGE, MYO_ACC_SCALE, MYO_GYR_RANGE, MYO_GYR_SCALE, MYO_QUAT_SCALE
-from snntd3_jax.imu.recording import GRAVITY, Limits, Recording, from_samples
+from snntd3_jax.imu.recording import GRAVITY, Limits, from_samples
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,9 @@ class _Trajectory:
         tau = np.clip((t - self.starts[i]) / self.durations[i], 0.0, 1.0)
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)  # minimum jerk
         base = Q.multiply(self.q_from[i], Q.from_rotvec(s[..., None] * self.rotvecs[i]))
-        sway = self.sway_amp * np.sum(np.sin(2.0 * np.pi * self.sway_freq * t[..., None, None] + self.sway_phase), axis=-2)
+        sway = self.sway_amp * np.sum(
+            np.sin(2.0 * np.pi * self.sway_freq * t[..., None, None] + self.sway_phase), axis=-2
+        )
         return Q.multiply(base, Q.from_rotvec(sway))
 
 
@@ -142,7 +144,7 @@ def _measure(rng, cfg: SyntheticConfig, traj: _Trajectory):
     period = 1.0 / cfg.rate_hz
     if 3.0 * cfg.jitter_ms * 1e-3 >= 0.5 * period:
         raise ValueError(f"jitter_ms={cfg.jitter_ms} too large for {cfg.rate_hz} Hz: timestamps could reorder")
-    n = int(math.floor(traj.end_s * cfg.rate_hz)) + 1
+    n = math.floor(traj.end_s * cfg.rate_hz) + 1
     jitter = np.clip(rng.normal(0.0, cfg.jitter_ms * 1e-3, n), -3e-3 * cfg.jitter_ms, 3e-3 * cfg.jitter_ms)
     t = np.round((np.arange(n) * period + jitter) * 1e6) * 1e-6  # whole microseconds
 
@@ -153,7 +155,7 @@ def _measure(rng, cfg: SyntheticConfig, traj: _Trajectory):
 
     # sensor position: lever arm along the forearm (body x) from the shoulder pivot
     h = 2e-3
-    pos = lambda tt: cfg.lever_arm_m * Q.rotate(traj(tt), [1.0, 0.0, 0.0])  # noqa: E731
+    pos = lambda tt: cfg.lever_arm_m * Q.rotate(traj(tt), [1.0, 0.0, 0.0])
     lin_acc = (pos(t + h) - 2.0 * pos(t) + pos(t - h)) / h**2
     specific_force = lin_acc + np.array([0.0, 0.0, GRAVITY])
     acc_true = np.einsum("nji,nj->ni", Q.to_matrix(q), specific_force)  # R^T f: earth to body

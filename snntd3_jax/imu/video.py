@@ -59,7 +59,7 @@ class GifWriter:
     def close(self) -> Path:
         if self.frames:
             self.frames[0].save(
-                self.path, save_all=True, append_images=self.frames[1:], duration=int(round(1000 / self.fps)), loop=0
+                self.path, save_all=True, append_images=self.frames[1:], duration=round(1000 / self.fps), loop=0
             )
         return self.path
 
@@ -90,16 +90,19 @@ def open_video(path, fps: float):
     if suffix in FFMPEG_SUFFIXES:
         try:
             return FfmpegWriter(path, fps)
-        except Exception as err:  # ImportError, or imageio without its ffmpeg backend
+        except Exception as err:  # noqa: BLE001 - ImportError, or imageio without its ffmpeg backend
             folder = path.with_name(path.stem + "_frames")
             reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
             return PngFolderWriter(
-                folder, note=f"could not write {path.name} ({reason}; pip install imageio imageio-ffmpeg): wrote PNG frames to {folder}"
+                folder,
+                note=f"could not write {path.name} ({reason}; pip install imageio imageio-ffmpeg): wrote PNG frames to {folder}",
             )
     if suffix == ".gif":
         try:
             return GifWriter(path, fps)
         except ImportError:
             folder = path.with_name(path.stem + "_frames")
-            return PngFolderWriter(folder, note=f"Pillow is not installed: wrote PNG frames to {folder} instead of {path.name}")
+            return PngFolderWriter(
+                folder, note=f"Pillow is not installed: wrote PNG frames to {folder} instead of {path.name}"
+            )
     return PngFolderWriter(path)
