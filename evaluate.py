@@ -31,7 +31,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
     p.add_argument("--imu-format", choices=("auto", "myo", "si", "broad"), default="auto", help="format of --imu PATH")
-    p.add_argument("--radius", type=float, default=0.15, help="IMU mode: distance of the target from the shoulder, m")
+    p.add_argument("--radius", type=float, default=None, help="IMU mode: distance of the target from the shoulder, m (default: mid-shell, 0.135)")
     p.add_argument("--plot", type=Path, default=None, help="IMU mode: plot of target, fingertip and error over time")
     p.add_argument("--video", type=Path, default=None, help="IMU mode: offscreen video of the replay")
     return p

@@ -12,6 +12,7 @@ The reward (per control step of 0.01 s), with d the fingertip-to-target distance
 R the success radius (5 mm by default):
 
     r =  - d / 0.1                                    distance: -1 per 10 cm
+         + exp(-d / R)                                precision: rises steeply in the last mm
          - 0.05 * |a|^2                               control cost
          - 1.0 * g - 1.0 * c                          collision penalties
          + 0.25 [d < 5 cm] + 0.25 [d < 2 cm]
@@ -20,7 +21,10 @@ R the success radius (5 mm by default):
          - 1.0 [reached] [collision]                  collision after the first reach
 
 where [reached] is 1 once the fingertip has been within R at some earlier step of the
-episode. The highest reward, at the target and after reaching it, is 3.0 per step.
+episode. The highest reward, at the target and after reaching it, is 4.0 per step. The
+staged bonuses are flat inside the radius, so on their own they leave the arm content to
+hover just inside it, where any jitter crosses out; the precision term keeps a gradient
+towards the centre (it is worth 0.37 at the radius and 0.67 at 0.4 R).
 """
 
 from __future__ import annotations
@@ -197,6 +201,7 @@ def reward(distance, action, ground, self_collision, reached_before, success_rad
     after_reach = reached_before * (within * (1.0 - collided) - collided)
     return (
         -distance / 0.1
+        + xp.exp(-distance / success_radius)
         - 0.05 * xp.sum(action**2, axis=-1)
         - ground
         - self_collision

@@ -7,11 +7,12 @@ threshold, surrogate beta, leak) are the fields listed in ``HYPERPARAMETERS``; t
 passes them as traced arrays (``HyperParams``).
 
 TD3 defaults follow Fujimoto et al. (2018) and the spiking TD3 of Akl et al. (2023) that the
-paper follows (policy noise 0.2 clipped at 0.5, policy delay 2, tau 0.005, discount 0.99,
-exploration noise 0.1). Changes for many parallel envs: a larger batch (1024 instead of
-256), since each iteration brings ``num_envs`` new transitions, and several gradient updates
-per iteration, since the GPU is cheaper per update than per env step; the actor learning
-rate is 3e-4 (the critic keeps 1e-3), which kept the spiking actor stable in our runs.
+paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, policy delay
+2, tau 0.005, discount 0.99, exploration noise 0.1). Changes for many parallel envs: a
+larger batch (1024 instead of 256), since each iteration brings ``num_envs`` new
+transitions, and 8 gradient updates per iteration of 256 envs (each transition is sampled
+about 32 times), since on the GPU an update is cheaper than 256 env steps' worth of
+waiting; benchmarks/RESULTS.md has the measurements behind these choices.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ class TrainConfig:
     """Neurons per hidden layer (actor and critics)."""
     reset: str = "zero"
     """IF reset after a spike: 'zero' or 'subtract' (the threshold)."""
-    actor_lr: float = 3e-4
+    actor_lr: float = 1e-3
     """Adam learning rate of the actor."""
     critic_lr: float = 1e-3
     """Adam learning rate of the critics."""
@@ -143,8 +144,8 @@ class TrainConfig:
 
     @property
     def total_iters(self) -> int:
-        """Learning iterations after the warm-up."""
-        return max(1, -(-(self.total_steps - self.warmup_iters * self.num_envs) // self.num_envs))
+        """Iterations (one env step in every env each), warm-up included."""
+        return -(-self.total_steps // self.num_envs)
 
     @property
     def total_chunks(self) -> int:

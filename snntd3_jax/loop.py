@@ -79,11 +79,14 @@ def _progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
     eval_part = ""
     if row.get("eval_reached_rate", "") != "":
         eval_part = f" | eval reached {row['eval_reached_rate']:.3f} held {row['eval_held_rate']:.3f}"
+    if row["episodes"]:
+        train_part = f"return {row['episode_return']:8.1f} reached {row['reached_rate']:.3f} held {row['held_rate']:.3f}"
+    else:
+        train_part = "no episode ended in this chunk".ljust(46)
     return (
         f"[{chunk:>4}/{config.total_chunks}] {row['env_steps']:>12,} steps "
         f"{row['env_steps_per_s'] / 1e3:7.1f}k steps/s {row['updates_per_s']:7.0f} upd/s "
-        f"return {row['episode_return']:8.1f} reached {row['reached_rate']:.3f} held {row['held_rate']:.3f}"
-        f"{eval_part} ({row['wall_s']:.0f}s)"
+        f"{train_part}{eval_part} ({row['wall_s']:.0f}s)"
     )
 
 
@@ -131,14 +134,8 @@ def run_training(
         if resume and checkpoints.latest_step() is not None:
             state, meta = checkpoints.restore(state)
             echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
-        else:
-            if resume:
-                echo(f"no checkpoint in {run_dir}; starting fresh")
-            warmup, seconds = _compile(trainer.warmup, state, hp, donate=True)
-            compile_s += seconds
-            start = time.perf_counter()
-            state = jax.block_until_ready(warmup(state, hp))
-            meta["warmup_s"] = time.perf_counter() - start
+        elif resume:
+            echo(f"no checkpoint in {run_dir}; starting fresh")
         chunk_fn, seconds = _compile(trainer.chunk, state, hp, donate=True)
         compile_s += seconds
         eval_fn, seconds = _compile(

@@ -111,7 +111,6 @@ class SweepGroup:
         init = jax.jit(jax.vmap(tr.init))
         state = jax.eval_shape(init, self.keys, self.hp)
         self.init = init.lower(self.keys, self.hp).compile()
-        self.warmup = jax.jit(jax.vmap(tr.warmup), donate_argnums=0).lower(state, self.hp).compile()
         self.chunk = jax.jit(jax.vmap(tr.chunk), donate_argnums=0).lower(state, self.hp).compile()
         self.evaluate = (
             jax.jit(jax.vmap(tr.evaluate))
@@ -179,10 +178,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
         best = None
         for g, group in enumerate(runs):
             start = time.perf_counter()
-            state = group.init(group.keys, group.hp)
-            state = group.warmup(state, group.hp)
-            jax.block_until_ready(state)
-            warmup_done = time.perf_counter()
+            state = jax.block_until_ready(group.init(group.keys, group.hp))
             returns = np.zeros(len(group.configs))
             train_s, eval_s, cfg = 0.0, 0.0, group.config
             for chunk in range(1, cfg.total_chunks + 1):
@@ -223,7 +219,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                     group=g, member=i, reached_rate=member_eval["reached_rate"], held_rate=member_eval["held_rate"],
                     final_distance_mm_median=member_eval["final_distance_mm_median"], final_return=float(returns[i]),
                     finite=bool(metrics.finite[i]), wall_clock_s=round(train_wall, 2), eval_s=round(eval_s, 2),
-                    warmup_s=round(warmup_done - start, 2), compile_s=round(group.compile_s, 2),
+                    compile_s=round(group.compile_s, 2),
                 )
                 rows.append(row)
                 score = (bool(metrics.finite[i]), min(row["reached_rate"], row["held_rate"]), -row["final_distance_mm_median"])
@@ -231,7 +227,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                     best = (score, config, jax.device_get(jax.tree.map(lambda x: x[i], state.learner.actor_params)), row)
 
     fields = list(sweep) + ["reached_rate", "held_rate", "final_distance_mm_median", "final_return", "finite",
-                            "wall_clock_s", "eval_s", "warmup_s", "compile_s", "group", "member"]
+                            "wall_clock_s", "eval_s", "compile_s", "group", "member"]
     with open(out_dir / "sweep.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()

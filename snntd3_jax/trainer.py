@@ -3,10 +3,9 @@
 ``make_train(config)`` returns a ``Trainer``. Its pieces are pure and jittable:
 
 - ``init(key, hp) -> TrainState``: networks, optimisers, envs, an empty replay buffer;
-- ``warmup(state, hp) -> state``: uniformly random actions to seed the buffer;
 - ``chunk(state, hp) -> (state, ChunkMetrics)``: ``lax.scan`` over ``iters_per_chunk``
   iterations, each one env step in all ``num_envs`` envs followed by ``updates_per_iter``
-  gradient updates;
+  gradient updates (the first ``warmup_steps`` env steps use random actions and no updates);
 - ``evaluate(actor_params, key, hp) -> EvalMetrics``;
 - ``train(key, hp) -> (state, ChunkMetrics per chunk)``: the whole run in one function, which
   ``vmap`` turns into a scan over seeds and hyperparameters.
@@ -36,7 +35,7 @@ class TrainState:
     env_state: EnvState  # batched over num_envs
     buffer: ReplayBuffer
     key: jax.Array
-    iteration: jax.Array  # () int32, learning iterations done (after the warm-up)
+    iteration: jax.Array  # () int32, iterations done (warm-up included)
     env_steps: jax.Array  # () int32, env steps summed over envs, warm-up included
 
 
@@ -76,23 +75,32 @@ class Trainer:
         k_learner, k_env, key = jax.random.split(key, 3)
         cfg = self.config
         learner = self.td3.init(k_learner, self.env.observation_size, self.env.action_size)
+        k_env, k_phase = jax.random.split(k_env)
         env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, cfg.num_envs))
+        # Spread the envs over the episode, so that episodes do not all end at once and the
+        # buffer sees every phase of an episode from the start.
+        phase = jax.random.randint(k_phase, (cfg.num_envs,), 0, self.env.episode_length, jnp.int32)
+        env_state = env_state.replace(steps=phase)
         buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size)
         zero = jnp.zeros((), jnp.int32)
         return TrainState(learner=learner, env_state=env_state, buffer=buffer, key=key, iteration=zero, env_steps=zero)
 
     # -- acting ------------------------------------------------------------------------
-    def _collect(self, state: TrainState, hp: HyperParams, random_actions: bool):
-        """One env step in every env; the transitions go into the buffer."""
+    def _collect(self, state: TrainState, hp: HyperParams):
+        """One env step in every env; the transitions go into the buffer.
+
+        During the warm-up the actions are uniformly random, afterwards the actor's plus
+        Gaussian exploration noise. Both are computed and one is selected, so that warm-up
+        and learning are one compiled program.
+        """
         cfg = self.config
-        key, k_act = jax.random.split(state.key)
+        key, k_random, k_noise = jax.random.split(state.key, 3)
         obs = state.env_state.obs
         shape = (cfg.num_envs, self.env.action_size)
-        if random_actions:
-            action = jax.random.uniform(k_act, shape, minval=-1.0, maxval=1.0)
-        else:
-            action = self.td3.act(state.learner.actor_params, obs, hp)
-            action = jnp.clip(action + hp.exploration_noise * jax.random.normal(k_act, shape), -1.0, 1.0)
+        policy_action = self.td3.act(state.learner.actor_params, obs, hp)
+        policy_action = jnp.clip(policy_action + hp.exploration_noise * jax.random.normal(k_noise, shape), -1.0, 1.0)
+        random_action = jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0)
+        action = jnp.where(state.env_steps < cfg.warmup_iters * cfg.num_envs, random_action, policy_action)
         env_state = jax.vmap(self.env.step)(state.env_state, action)
         transition = Transition(
             obs=obs,
@@ -109,20 +117,22 @@ class Trainer:
         )
         return state, _episode_sums(env_state)
 
-    def warmup(self, state: TrainState, hp: HyperParams) -> TrainState:
-        """``warmup_iters`` env steps in every env under uniformly random actions."""
-        if self.config.warmup_iters == 0:
-            return state
-        state, _ = jax.lax.scan(
-            lambda s, _: self._collect(s, hp, random_actions=True), state, None, length=self.config.warmup_iters
-        )
-        return state
-
     # -- learning ----------------------------------------------------------------------
     def iteration(self, state: TrainState, hp: HyperParams):
-        state, episode_sums = self._collect(state, hp, random_actions=False)
+        """Act in every env, then ``updates_per_iter`` gradient updates once the warm-up is over."""
+        state, episode_sums = self._collect(state, hp)
         key, k_update = jax.random.split(state.key)
-        learner, info = self.td3.update(state.learner, state.buffer, k_update, hp, self.config.updates_per_iter)
+        cfg = self.config
+
+        def learn(learner):
+            return self.td3.update(learner, state.buffer, k_update, hp, cfg.updates_per_iter)
+
+        def wait(learner):
+            zero = jnp.zeros((), jnp.float32)
+            return learner, UpdateInfo(critic_loss=zero, actor_loss=zero, q_mean=zero)
+
+        learning = state.env_steps > cfg.warmup_iters * cfg.num_envs
+        learner, info = jax.lax.cond(learning, learn, wait, state.learner)
         state = state.replace(learner=learner, key=key, iteration=state.iteration + 1)
         return state, (info, episode_sums)
 
@@ -154,8 +164,8 @@ class Trainer:
         return evaluate_mjx(self.env, lambda obs: self.td3.act(actor_params, obs, hp), key, episodes)
 
     def train(self, key: jax.Array, hp: HyperParams):
-        """The whole run: init, warm-up, ``total_chunks`` chunks. Returns (state, metrics per chunk)."""
-        state = self.warmup(self.init(key, hp), hp)
+        """The whole run: init and ``total_chunks`` chunks. Returns (state, metrics per chunk)."""
+        state = self.init(key, hp)
         return jax.lax.scan(lambda s, _: self.chunk(s, hp), state, None, length=self.config.total_chunks)
 
 

@@ -1,0 +1,106 @@
+"""End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from conftest import tiny_config
+from snntd3_jax.checkpoint import RunCheckpoints
+from snntd3_jax.loop import TrainingDiverged, run_training
+from snntd3_jax.policy import load_policy
+from snntd3_jax.trainer import make_train
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_ARGS = [
+    "--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
+    "--buffer-size", "256", "--warmup-steps", "16", "--iters-per-chunk", "4", "--total-steps", "48",
+    "--eval-every", "2", "--eval-episodes", "4", "--checkpoint-every", "1", "--episode-length", "20",
+]
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def test_train_then_evaluate_cli(tmp_path):
+    out = tmp_path / "run"
+    train = run_cli("train.py", *TINY_ARGS, "--out", str(out))
+    assert train.returncode == 0, train.stderr
+    assert "steps/s" in train.stdout and "done:" in train.stdout
+    for name in ("config.json", "log.csv", "learning_curve.png", "summary.json", "policy/policy.json"):
+        assert (out / name).is_file(), name
+    assert RunCheckpoints(out, read_only=True).latest_step() == 3  # 48 steps / 4 envs / 4 iterations per chunk
+    result = tmp_path / "eval.json"
+    evaluate = run_cli("evaluate.py", "--checkpoint", str(out), "--episodes", "4", "--json", str(result))
+    assert evaluate.returncode == 0, evaluate.stderr
+    figures = json.loads(result.read_text())
+    for key in ("episodes", "reached_rate", "held_rate", "final_distance_mm_median", "exec_time_ms_median", "exec_time_ms_p95"):
+        assert key in figures
+    assert figures["episodes"] == 4 and figures["exec_time_ms_median"] > 0
+
+
+def test_train_help_documents_every_option():
+    result = run_cli("train.py", "--help")
+    assert result.returncode == 0
+    for option in ("--num-envs", "--total-steps", "--seed", "--actor", "--timesteps", "--actor-lr", "--tau",
+                   "--surrogate-beta", "--out", "--resume", "--sweep"):
+        assert option in result.stdout
+    assert "Parallel MJX environments" in result.stdout
+
+
+def test_evaluate_rejects_missing_and_foreign_checkpoints(tmp_path):
+    missing = run_cli("evaluate.py", "--checkpoint", str(tmp_path / "nothing"))
+    assert missing.returncode == 2 and missing.stderr.strip().count("\n") == 0 and "not found" in missing.stderr
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "policy.json").write_text(json.dumps({"format": "something-else"}))
+    result = run_cli("evaluate.py", "--checkpoint", str(foreign))
+    assert result.returncode == 2 and result.stderr.strip().count("\n") == 0 and "not a snntd3_jax policy" in result.stderr
+
+
+def final_state(run_dir, config):
+    trainer = make_train(config)
+    template = jax.jit(trainer.init)(jax.random.PRNGKey(config.seed), config.hyperparams())
+    checkpoints = RunCheckpoints(run_dir, read_only=True)
+    state, meta = checkpoints.restore(template)
+    checkpoints.close()
+    return state, meta
+
+
+def test_interrupted_and_resumed_run_equals_uninterrupted(tmp_path):
+    config = tiny_config()
+    run_training(config, tmp_path / "straight", echo=lambda s: None)
+    run_training(config, tmp_path / "split", echo=lambda s: None, max_chunks=1)
+    assert RunCheckpoints(tmp_path / "split", read_only=True).latest_step() == 1
+    run_training(config, tmp_path / "split", resume=True, echo=lambda s: None)
+    straight, meta_a = final_state(tmp_path / "straight", config)
+    split, meta_b = final_state(tmp_path / "split", config)
+    assert meta_a["chunk"] == meta_b["chunk"] == config.total_chunks
+    for a, b in zip(jax.tree.leaves(straight), jax.tree.leaves(split)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # and the released-policy path loads the same actor
+    np.testing.assert_array_equal(
+        load_policy(tmp_path / "split").params["params"]["fc1"]["kernel"],
+        straight.learner.actor_params["params"]["fc1"]["kernel"],
+    )
+
+
+def test_non_finite_training_stops_and_keeps_the_last_good_checkpoint(tmp_path):
+    config = tiny_config()
+    run_dir = tmp_path / "run"
+    run_training(config, run_dir, echo=lambda s: None)
+    good, _ = final_state(run_dir, config)
+    exploding = dataclasses.replace(config, critic_lr=1e38, total_steps=config.total_steps + 64)
+    with pytest.raises(TrainingDiverged, match="non-finite") as err:
+        run_training(exploding, run_dir, resume=True, echo=lambda s: None)
+    assert f"chunk {config.total_chunks}" in str(err.value)
+    kept, meta = final_state(run_dir, config)
+    assert meta["chunk"] == config.total_chunks
+    for a, b in zip(jax.tree.leaves(good), jax.tree.leaves(kept)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
