@@ -25,8 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=1000, help="random-target episodes (default: 1000)")
     p.add_argument("--seed", type=int, default=12345, help="seed of the evaluation targets (default: 12345, never a training seed's)")
     p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
-    p.add_argument("--policy-impl", choices=("jax", "numpy"), default="jax",
-                   help="classic backend and IMU replay: run the actor through JAX or the plain numpy forward pass")
+    p.add_argument("--policy-impl", choices=("jax", "numpy"), default="numpy",
+                   help="classic backend and IMU replay: the plain numpy forward pass (default, fastest at batch 1 on a CPU) or JAX")
     p.add_argument("--success-radius", type=float, default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")

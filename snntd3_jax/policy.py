@@ -58,36 +58,50 @@ class Policy:
 
 
 def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndarray]:
-    """A numpy implementation of the actor; for the SAN the same IF dynamics as ``snntd3_jax.spiking``."""
+    """A numpy implementation of the actor; for the SAN the same IF dynamics as ``snntd3_jax.spiking``.
+
+    Written for batch-1 latency on a CPU: float32 throughout, the layer-1 current computed
+    once (it is the same at every timestep), and the leak multiplication skipped when there
+    is no leak. Accepts obs (18,) or (n, 18).
+    """
     p = params["params"]
     w = {name: (np.asarray(p[name]["kernel"], np.float32), np.asarray(p[name]["bias"], np.float32)) for name in ("fc1", "fc2", "fc3")}
+    (w1, b1), (w2, b2), (w3, b3) = w["fc1"], w["fc2"], w["fc3"]
     threshold, leak, steps = np.float32(config.threshold), np.float32(config.leak), config.timesteps
-    subtract = config.reset == "subtract"
+    subtract, leaky = config.reset == "subtract", config.leak != 1.0
 
     def encode(obs):
         obs = np.asarray(obs, np.float32)
         return np.concatenate([np.maximum(obs, 0), np.maximum(-obs, 0)], axis=-1)
 
-    def if_layer(currents):  # currents: (T, ..., n)
-        membrane = np.zeros_like(currents[0])
-        spikes = np.empty_like(currents)
-        for t in range(currents.shape[0]):
-            membrane = leak * membrane + currents[t]
-            spikes[t] = membrane >= threshold
-            membrane = membrane - spikes[t] * threshold if subtract else membrane * (1 - spikes[t])
-        return spikes
+    def if_step(membrane, current):
+        membrane = leak * membrane + current if leaky else membrane + current
+        spikes = membrane >= threshold
+        if subtract:
+            membrane = membrane - threshold * spikes
+        else:
+            membrane = membrane * ~spikes
+        return membrane, spikes
 
     def snn(obs):
-        current1 = encode(obs) @ w["fc1"][0] + w["fc1"][1]
-        spikes1 = if_layer(np.broadcast_to(current1, (steps,) + current1.shape))
-        spikes2 = if_layer(spikes1 @ w["fc2"][0] + w["fc2"][1])
-        membrane = (spikes2 @ w["fc3"][0] + w["fc3"][1]).sum(axis=0)
-        return np.tanh(membrane / steps)
+        current1 = encode(obs) @ w1 + b1
+        membrane = np.zeros_like(current1)
+        spikes1 = np.empty((steps,) + current1.shape, np.float32)
+        for t in range(steps):
+            membrane, spikes1[t] = if_step(membrane, current1)
+        current2 = spikes1 @ w2 + b2
+        membrane = np.zeros_like(current1)
+        counts = np.zeros_like(current1)
+        for t in range(steps):
+            membrane, spikes = if_step(membrane, current2[t])
+            counts += spikes
+        # the integrators sum W3 s_t + b3 over the T steps: W3 (sum_t s_t) + T b3
+        return np.tanh((counts @ w3 + steps * b3) / steps)
 
     def mlp(obs):
-        x = np.maximum(encode(obs) @ w["fc1"][0] + w["fc1"][1], 0)
-        x = np.maximum(x @ w["fc2"][0] + w["fc2"][1], 0)
-        return np.tanh(x @ w["fc3"][0] + w["fc3"][1])
+        x = np.maximum(encode(obs) @ w1 + b1, 0)
+        x = np.maximum(x @ w2 + b2, 0)
+        return np.tanh(x @ w3 + b3)
 
     return snn if config.actor == "snn" else mlp
 

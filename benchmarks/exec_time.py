@@ -1,0 +1,86 @@
+#!/usr/bin/env python3
+"""SAN execution time per action at batch 1: plain numpy, JAX on the CPU, JAX on the GPU.
+
+The observations are 1,000 states of the random-target task visited by the policy itself
+(200 envs x 5 snapshots of an MJX rollout). Each implementation is timed per call with
+``time.perf_counter`` around the call and, for JAX, ``block_until_ready`` (so asynchronous
+dispatch is not mistaken for execution), after 50 untimed calls. All three must produce the
+same actions; the table gives the largest difference from the numpy actions.
+
+    python benchmarks/exec_time.py --checkpoint checkpoints/reacher3d_snn --json exec.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import envs
+from snntd3_jax.evaluation import time_policy
+from snntd3_jax.policy import load_policy
+
+
+def visited_observations(policy, count: int = 1000) -> np.ndarray:
+    env = envs.Reacher3D()
+    n = count // 5
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2027), n))
+    step = jax.jit(lambda s: jax.vmap(env.step)(s, policy.apply(s.obs)))
+    snapshots = []
+    for t in range(100):
+        state = step(state)
+        if t % 20 == 0:
+            snapshots.append(np.asarray(state.obs))
+    return np.concatenate(snapshots)[:count].astype(np.float32)
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--checkpoint", default="checkpoints/reacher3d_snn")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    jax.config.update("jax_default_matmul_precision", "highest")
+    policy = load_policy(args.checkpoint)
+    obs = visited_observations(policy)
+    numpy_fn = policy.numpy_policy()
+    reference = np.stack([numpy_fn(o) for o in obs])
+    rows = [{"implementation": "numpy (CPU)", "device": cpu_name(), "times": time_policy(numpy_fn, obs), "max_diff": 0.0}]
+    for device in {d.platform: d for d in jax.devices() + jax.devices("cpu")}.values():
+        params = jax.device_put(policy.params, device)
+        fn = jax.jit(lambda p, o: policy.module.apply(p, o, policy.neuron))
+        on_device = [jax.device_put(jnp.asarray(o), device) for o in obs]
+        actions = np.stack([np.asarray(fn(params, o)) for o in on_device])
+        times = time_policy(lambda o: fn(params, o), on_device, jax.block_until_ready)
+        name = cpu_name() if device.platform == "cpu" else device.device_kind
+        rows.append({"implementation": f"JAX ({device.platform})", "device": name, "times": times,
+                     "max_diff": float(np.abs(actions - reference).max())})
+    print(f"SAN {policy.config.hidden}x2 IF neurons, T={policy.config.timesteps}, batch 1, {len(obs)} observations")
+    print("| implementation | device | median ms | p95 ms | max |action - numpy action| |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['implementation']} | {r['device']} | {np.median(r['times']) * 1e3:.4f} | "
+              f"{np.percentile(r['times'], 95) * 1e3:.4f} | {r['max_diff']:.2e} |")
+    if args.json:
+        out = [{**{k: v for k, v in r.items() if k != "times"}, "median_ms": float(np.median(r["times"]) * 1e3),
+                "p95_ms": float(np.percentile(r["times"], 95) * 1e3)} for r in rows]
+        with open(args.json, "w") as f:
+            json.dump(out, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Cost of a vmapped scan against one run: time per chunk for 1, 16 and 64 members.
+
+Each member is a full training run of the default config (256 envs, its own seed, its own
+replay buffer); the members of a scan run as one vmapped program, exactly as
+``train.py --sweep`` runs them. Timed: the chunk function (``iters_per_chunk`` iterations of
+acting and 8 updates each), after the warm-up (random actions, no updates) is over, median
+of ``--repeats`` calls after one untimed call. Compile time and device memory per member
+(state bytes plus XLA's temporaries) are reported apart.
+
+    python benchmarks/scan_scaling.py --members 1 16 64 --json scan.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.sweep import stack_hyperparams
+from snntd3_jax.trainer import make_train
+
+
+def measure(base: TrainConfig, members: int, repeats: int) -> dict:
+    configs = [dataclasses.replace(base, seed=s) for s in range(members)]
+    trainer = make_train(base)
+    hp = stack_hyperparams(configs)
+    keys = jnp.stack([jax.random.PRNGKey(c.seed) for c in configs])
+    init = jax.jit(jax.vmap(trainer.init))
+    start = time.perf_counter()
+    state_shape = jax.eval_shape(init, keys, hp)
+    chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape, hp).compile()
+    compile_s = time.perf_counter() - start
+    state = jax.block_until_ready(init(keys, hp))
+    while int(state.env_steps[0]) <= base.warmup_steps:  # leave the warm-up behind
+        state, _ = chunk(state, hp)
+    state, metrics = jax.block_until_ready(chunk(state, hp))  # untimed
+    times = []
+    for _ in range(repeats):
+        tick = time.perf_counter()
+        state, metrics = jax.block_until_ready(chunk(state, hp))
+        times.append(time.perf_counter() - tick)
+    state_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state_shape))
+    analysis = chunk.memory_analysis()
+    temp = getattr(analysis, "temp_size_in_bytes", 0) if analysis is not None else 0
+    seconds = float(np.median(times))
+    iters = base.iters_per_chunk
+    return {
+        "members": members,
+        "chunk_s": seconds,
+        "compile_s": compile_s,
+        "env_steps_per_s_total": members * iters * base.num_envs / seconds,
+        "updates_per_s_total": members * iters * base.updates_per_iter / seconds,
+        "memory_per_member_mib": (state_bytes + temp) / members / 2**20,
+        "finite": bool(np.all(metrics.finite)),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--members", type=int, nargs="+", default=[1, 16, 64])
+    parser.add_argument("--num-envs", type=int, default=256)
+    parser.add_argument("--iters-per-chunk", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--actor", default="snn")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    jax.config.update("jax_default_matmul_precision", "highest")
+    base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor)
+    rows = []
+    for members in args.members:
+        rows.append(measure(base, members, args.repeats))
+        print(rows[-1], flush=True)
+    one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
+    print(f"\n{jax.devices()[0].device_kind}, {args.actor} actor, {args.num_envs} envs per member, "
+          f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk")
+    print("| members | chunk s | time / time(1 member) | env steps/s (all members) | updates/s (all) | MiB per member | compile s |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['members']} | {r['chunk_s']:.3f} | {r['chunk_s'] / one:.2f} | {r['env_steps_per_s_total'] / 1e6:.2f}M | "
+              f"{r['updates_per_s_total'] / 1e3:.1f}k | {r['memory_per_member_mib']:.0f} | {r['compile_s']:.1f} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"device": jax.devices()[0].device_kind, "config": dataclasses.asdict(base), "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()

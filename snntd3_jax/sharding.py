@@ -1,0 +1,191 @@
+"""Training on several devices: one SPMD program over a one-axis device mesh.
+
+The training state is placed with per-leaf shardings and the same ``trainer.chunk`` is
+compiled with them; XLA partitions the program. Every leaf of ``env_state`` (leading axis
+``num_envs``) and of ``buffer.data`` (leading axis ``capacity``) is split over the mesh axis
+``'data'``; the learner, the key and the counters are replicated. The env stepping then runs
+on each device's share of the envs, and the reductions of a replayed batch (the batch means
+in the TD3 losses) become cross-device all-reduces, so the gradient is the gradient of the
+global batch mean averaged over devices. Random numbers do not depend on the sharding
+(``jax_threefry_partitionable``, on by default), so a run on N devices follows the
+single-device run with the same seed and total envs up to float summation order.
+
+A sweep may instead put one member per device (``shard_members``): the vmapped chunk of
+``snntd3_jax.sweep`` with the member axis split over the mesh, no communication at all.
+
+Multi-host: call ``initialize_distributed()`` first thing in every process; the mesh then
+spans ``jax.devices()`` of all processes (docs/multi_gpu.md).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+import jax
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+DATA_AXIS = "data"
+
+
+def initialize_distributed() -> bool:
+    """Starts multi-process JAX where a multi-host launch is detected; returns whether it did.
+
+    Either the explicit variables ``JAX_COORDINATOR_ADDRESS`` (``host:port`` of process 0),
+    ``JAX_NUM_PROCESSES`` and ``JAX_PROCESS_ID`` are set in every process, or a Slurm
+    (``SLURM_JOB_ID``, ``SLURM_NTASKS`` > 1, ...) or Open MPI (``mpirun``: ``OMPI_MCA_orte_hnp_uri``)
+    launch is detected, and ``jax.distributed.initialize`` reads the rest from it. Otherwise
+    (a single process) nothing happens. Must run before any JAX computation.
+    """
+    if jax.distributed.is_initialized():
+        return True
+    address = os.environ.get("JAX_COORDINATOR_ADDRESS")
+    if address:
+        missing = [v for v in ("JAX_NUM_PROCESSES", "JAX_PROCESS_ID") if not os.environ.get(v)]
+        if missing:
+            raise ValueError(f"JAX_COORDINATOR_ADDRESS is set but {' and '.join(missing)} not: set all three in every process")
+        jax.distributed.initialize(
+            coordinator_address=address,
+            num_processes=int(os.environ["JAX_NUM_PROCESSES"]),
+            process_id=int(os.environ["JAX_PROCESS_ID"]),
+        )
+        return True
+    slurm = "SLURM_JOB_ID" in os.environ and int(os.environ.get("SLURM_NTASKS", "1")) > 1
+    mpi = "OMPI_MCA_orte_hnp_uri" in os.environ and int(os.environ.get("OMPI_COMM_WORLD_SIZE", "1")) > 1
+    if slurm or mpi:
+        jax.distributed.initialize()
+        return True
+    return False
+
+
+def make_mesh(devices: int | None = None) -> Mesh:
+    """A one-axis mesh (``'data'``) over the first ``devices`` devices (default: all of them).
+
+    With several processes the devices are those of all processes (``jax.devices()``); on one
+    host that is all local devices.
+    """
+    available = jax.devices()
+    count = len(available) if devices is None else devices
+    if count < 1:
+        raise ValueError(f"--devices must be >= 1, got {count}")
+    if count > len(available):
+        raise ValueError(f"asked for {count} devices but only {len(available)} exist ({available[0].platform})")
+    return Mesh(np.asarray(available[:count]), (DATA_AXIS,))
+
+
+def _split_leading(tree, size: int, mesh: Mesh, what: str):
+    """Shardings that split the leading axis of every leaf of ``tree`` (all of size ``size``)."""
+    devices = mesh.devices.size
+    if size % devices:
+        raise ValueError(f"{what} ({size}) must be divisible by the number of devices ({devices})")
+
+    def one(x):
+        if np.ndim(x) < 1 or np.shape(x)[0] != size:
+            raise ValueError(f"a leaf of {what} has shape {np.shape(x)}, expected a leading axis of {size}")
+        return NamedSharding(mesh, P(DATA_AXIS))
+
+    return jax.tree.map(one, tree)
+
+
+def state_shardings(state, mesh: Mesh, num_envs: int, capacity: int):
+    """NamedShardings for a ``TrainState`` (arrays or ``jax.ShapeDtypeStruct``s).
+
+    ``env_state`` and ``buffer.data`` split their leading axis over ``'data'``; everything
+    else (learner, buffer position and size, key, counters) is replicated. Raises a one-line
+    ValueError when ``num_envs`` or ``capacity`` is not a multiple of the device count.
+    """
+    replicated = NamedSharding(mesh, P())
+    shardings = jax.tree.map(lambda _: replicated, state)
+    env = _split_leading(state.env_state, num_envs, mesh, "num_envs")
+    data = _split_leading(state.buffer.data, capacity, mesh, "the replay buffer capacity")
+    return shardings.replace(env_state=env, buffer=shardings.buffer.replace(data=data))
+
+
+def member_shardings(batched_state, mesh: Mesh):
+    """NamedShardings that split the leading (member) axis of every leaf over ``'data'``."""
+    leaves = jax.tree.leaves(batched_state)
+    members = np.shape(leaves[0])[0]
+    return _split_leading(batched_state, members, mesh, "the number of sweep members")
+
+
+def shard_state(state, shardings):
+    """``state`` placed as ``shardings`` says (``jax.device_put`` per leaf).
+
+    With several processes every process must hold the same full ``state`` (a fresh init
+    with the same seed, or a restored checkpoint); each then places its own shards.
+    """
+    if jax.process_count() == 1:
+        return jax.device_put(state, shardings)
+
+    def place(x, sharding):
+        host = np.asarray(x)
+        return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
+    return jax.tree.map(place, state, shardings)
+
+
+def shard_members(batched_state, mesh: Mesh):
+    """A sweep's vmapped state (or hyperparameters) with its member axis split over devices."""
+    return shard_state(batched_state, member_shardings(batched_state, mesh))
+
+
+def replicated(mesh: Mesh) -> NamedSharding:
+    return NamedSharding(mesh, P())
+
+
+def compile_sharded_init(trainer, key, hp, shardings):
+    """AOT-compiles ``trainer.init`` so that it writes the state directly with ``shardings``.
+
+    Works with several processes too (no host-side copy of the state). Returns (compiled, seconds).
+    """
+    mesh = _mesh_of(shardings)
+    start = time.perf_counter()
+    compiled = (
+        jax.jit(trainer.init, in_shardings=(replicated(mesh), replicated(mesh)), out_shardings=shardings)
+        .lower(key, hp)
+        .compile()
+    )
+    return compiled, time.perf_counter() - start
+
+
+def compile_sharded_chunk(trainer, state, hp, shardings):
+    """AOT-compiles ``trainer.chunk`` over the mesh, donating the state; returns (compiled, seconds).
+
+    The state goes in and comes out with ``shardings``; the hyperparameters and the chunk's
+    metrics are replicated. ``state`` may be arrays or ``jax.ShapeDtypeStruct``s.
+    """
+    mesh = _mesh_of(shardings)
+    start = time.perf_counter()
+    compiled = (
+        jax.jit(
+            trainer.chunk,
+            in_shardings=(shardings, replicated(mesh)),
+            out_shardings=(shardings, replicated(mesh)),
+            donate_argnums=(0,),
+        )
+        .lower(state, hp)
+        .compile()
+    )
+    return compiled, time.perf_counter() - start
+
+
+def _mesh_of(shardings) -> Mesh:
+    return jax.tree.leaves(shardings, is_leaf=lambda x: isinstance(x, NamedSharding))[0].mesh
+
+
+def describe(state: Any) -> dict[str, str]:
+    """A few leaves' shardings, for logs: {name: 'spec on N devices'}."""
+    out = {}
+    for name, x in (("env_state.obs", state.env_state.obs), ("buffer.data.obs", state.buffer.data.obs),
+                    ("learner.actor_params", jax.tree.leaves(state.learner.actor_params)[0])):
+        spec = getattr(x.sharding, "spec", None)
+        out[name] = f"{spec} on {len(x.sharding.device_set)} devices"
+    return out
+
+
+__all__ = [
+    "DATA_AXIS", "compile_sharded_chunk", "compile_sharded_init", "describe", "initialize_distributed", "make_mesh",
+    "member_shardings", "replicated", "shard_members", "shard_state", "state_shardings",
+]
