@@ -100,7 +100,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"energy.py: error: {err}", file=sys.stderr)
         return 2
     if policy.config.actor != "snn":
-        print(f"energy.py: error: {checkpoint} holds the {policy.config.actor!r} actor; the proxy compares a SAN", file=sys.stderr)
+        actor = policy.config.actor
+        print(f"energy.py: error: {checkpoint} holds the {actor!r} actor; the proxy compares a SAN", file=sys.stderr)
         return 2
     import jax
 

@@ -69,10 +69,12 @@ def main() -> None:
     parser.add_argument("--iters-per-chunk", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--actor", default="snn")
+    parser.add_argument("--warmup-steps", type=int, default=TrainConfig.warmup_steps)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
-    base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor)
+    base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor,
+                       warmup_steps=args.warmup_steps)
     rows = []
     for members in args.members:
         rows.append(measure(base, members, args.repeats))

@@ -48,6 +48,7 @@ rectifier node), so the graph's input is the 36 encoded values; the input held c
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
@@ -140,7 +141,7 @@ def san_to_nir(config: TrainConfig, params):
         "output": nir.Output(output_type={"output": np.array([outputs])}),
     }
     names = list(nodes)
-    edges = list(zip(names[:-1], names[1:]))
+    edges = list(itertools.pairwise(names))
     return nir.NIRGraph(nodes=nodes, edges=edges, metadata=graph_metadata(config))
 
 
@@ -176,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     outputs, hidden = graph.nodes["fc3"].weight.shape
     inputs = graph.nodes["fc1"].weight.shape[1]
     kind = type(graph.nodes["if1"]).__name__
-    print(f"wrote {args.nir}: {inputs} -> {kind}({hidden}) -> {kind}({hidden}) -> I({outputs}), T={meta['timesteps']}, dt={meta['dt']}")
+    layers = f"{inputs} -> {kind}({hidden}) -> {kind}({hidden}) -> I({outputs})"
+    print(f"wrote {args.nir}: {layers}, T={meta['timesteps']}, dt={meta['dt']}")
     return 0
 
 

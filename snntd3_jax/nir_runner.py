@@ -24,7 +24,7 @@ node, T steps of dt, and ``tanh(v / T)`` of the integrator after the last step.
 from __future__ import annotations
 
 from collections import deque
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -140,6 +140,9 @@ def simulate(
     sources = {name: [] for name in order}
     for source, target in graph.edges:
         sources[target].append(source)
+    unknown = set(record) - set(graph.nodes)
+    if unknown:
+        raise NIRRunnerError(f"no nodes named {sorted(unknown)} to record")
     keep = list(graph.outputs) + [name for name in record if name not in graph.outputs]
     traces = {name: [] for name in keep}
     for t in range(timesteps):

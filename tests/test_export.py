@@ -163,6 +163,7 @@ def test_cli_writes_a_readable_file(tmp_path, capsys):
     assert "error" in capsys.readouterr().err
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # norse 1.1.0 loads through nirtorch.load
 def test_norse_reproduces_the_spikes_and_actions(exported):
     """norse 1.1.0: IF -> IAFCell (v += I, z = v > v_th, v -> 0), the same dynamics; but it has no
     mapping for NIR's integrator ``I`` and drops that node, so its output at step t is the current
