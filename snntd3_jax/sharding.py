@@ -2,13 +2,28 @@
 
 The training state is placed with per-leaf shardings and the same ``trainer.chunk`` is
 compiled with them; XLA partitions the program. Every leaf of ``env_state`` (leading axis
-``num_envs``) and of ``buffer.data`` (leading axis ``capacity``) is split over the mesh axis
-``'data'``; the learner, the key and the counters are replicated. The env stepping then runs
-on each device's share of the envs, and the reductions of a replayed batch (the batch means
-in the TD3 losses) become cross-device all-reduces, so the gradient is the gradient of the
-global batch mean averaged over devices. Random numbers do not depend on the sharding
-(``jax_threefry_partitionable``, on by default), so a run on N devices follows the
-single-device run with the same seed and total envs up to float summation order.
+``num_envs``) is split over the mesh axis ``'data'``, so each device steps its share of the
+envs; the learner, the key and the counters are replicated. The replay buffer is either
+replicated (``buffer="replicated"``, the default) or split over ``'data'`` along its
+capacity (``buffer="sharded"``). Random numbers do not depend on the sharding
+(``jax_threefry_partitionable``, on by default in JAX >= 0.5), so a run on N devices follows
+the single-device run with the same seed and total envs up to float summation order.
+
+What XLA makes of the current buffer code (``buffer_add`` writes ``num_envs`` rows at a
+dynamic position, ``buffer_sample`` gathers random rows), read from the compiled HLO:
+
+- replicated buffer: each iteration all-gathers the ``num_envs`` new transitions (small);
+  sampling is local; every device runs the whole update on the whole batch (no gradient
+  communication, no update speed-up);
+- sharded buffer: each iteration all-gathers the *whole* buffer for the dynamic-position
+  write (it does not line up with the envs' shards), and each sampled batch is a masked
+  gather plus an all-reduce; so it saves no memory and costs a full-buffer all-gather per
+  iteration. Kept for the layout the issue names and for comparison.
+
+Data-parallel updates (each device takes ``batch_size / N`` of the batch and the gradients
+are all-reduced, i.e. averaged as the gradient of the global batch mean) need one
+``jax.lax.with_sharding_constraint(batch, batch_sharding(mesh))`` on the sampled batch
+inside the update (docs/multi_gpu.md).
 
 A sweep may instead put one member per device (``shard_members``): the vmapped chunk of
 ``snntd3_jax.sweep`` with the member axis split over the mesh, no communication at all.
@@ -89,18 +104,31 @@ def _split_leading(tree, size: int, mesh: Mesh, what: str):
     return jax.tree.map(one, tree)
 
 
-def state_shardings(state, mesh: Mesh, num_envs: int, capacity: int):
+BUFFER_PLACEMENTS = ("replicated", "sharded")
+
+
+def state_shardings(state, mesh: Mesh, num_envs: int, capacity: int, buffer: str = "replicated"):
     """NamedShardings for a ``TrainState`` (arrays or ``jax.ShapeDtypeStruct``s).
 
-    ``env_state`` and ``buffer.data`` split their leading axis over ``'data'``; everything
-    else (learner, buffer position and size, key, counters) is replicated. Raises a one-line
-    ValueError when ``num_envs`` or ``capacity`` is not a multiple of the device count.
+    ``env_state`` splits its leading axis (``num_envs``) over ``'data'``; ``buffer.data``
+    splits its leading axis (``capacity``) too with ``buffer="sharded"``; everything else
+    (learner, buffer position and size, key, counters) is replicated. Raises a one-line
+    ValueError when ``num_envs`` (or, sharded, ``capacity``) is not a multiple of the
+    device count.
     """
-    replicated = NamedSharding(mesh, P())
-    shardings = jax.tree.map(lambda _: replicated, state)
-    env = _split_leading(state.env_state, num_envs, mesh, "num_envs")
-    data = _split_leading(state.buffer.data, capacity, mesh, "the replay buffer capacity")
-    return shardings.replace(env_state=env, buffer=shardings.buffer.replace(data=data))
+    if buffer not in BUFFER_PLACEMENTS:
+        raise ValueError(f"buffer placement must be one of {BUFFER_PLACEMENTS}, got {buffer!r}")
+    shardings = jax.tree.map(lambda _: replicated(mesh), state)
+    shardings = shardings.replace(env_state=_split_leading(state.env_state, num_envs, mesh, "num_envs"))
+    if buffer == "sharded":
+        data = _split_leading(state.buffer.data, capacity, mesh, "the replay buffer capacity")
+        shardings = shardings.replace(buffer=shardings.buffer.replace(data=data))
+    return shardings
+
+
+def batch_sharding(mesh: Mesh) -> NamedSharding:
+    """The sharding of a replayed batch for data-parallel updates (leading axis over ``'data'``)."""
+    return NamedSharding(mesh, P(DATA_AXIS))
 
 
 def member_shardings(batched_state, mesh: Mesh):
@@ -132,6 +160,7 @@ def shard_members(batched_state, mesh: Mesh):
 
 
 def replicated(mesh: Mesh) -> NamedSharding:
+    """The same whole array on every device of ``mesh``."""
     return NamedSharding(mesh, P())
 
 
@@ -171,6 +200,23 @@ def compile_sharded_chunk(trainer, state, hp, shardings):
     return compiled, time.perf_counter() - start
 
 
+def compile_member_chunk(trainer, batched_state, hp, mesh: Mesh):
+    """AOT-compiles the sweep's ``vmap(trainer.chunk)`` with one member per device (donating).
+
+    ``batched_state`` and ``hp`` carry a leading member axis, a multiple of the device
+    count. Returns (compiled, seconds).
+    """
+    state_sh, hp_sh = member_shardings(batched_state, mesh), member_shardings(hp, mesh)
+    start = time.perf_counter()
+    compiled = (
+        jax.jit(jax.vmap(trainer.chunk), in_shardings=(state_sh, hp_sh), out_shardings=(state_sh, batch_sharding(mesh)),
+                donate_argnums=(0,))
+        .lower(batched_state, hp)
+        .compile()
+    )
+    return compiled, time.perf_counter() - start
+
+
 def _mesh_of(shardings) -> Mesh:
     return jax.tree.leaves(shardings, is_leaf=lambda x: isinstance(x, NamedSharding))[0].mesh
 
@@ -186,6 +232,7 @@ def describe(state: Any) -> dict[str, str]:
 
 
 __all__ = [
-    "DATA_AXIS", "compile_sharded_chunk", "compile_sharded_init", "describe", "initialize_distributed", "make_mesh",
-    "member_shardings", "replicated", "shard_members", "shard_state", "state_shardings",
+    "BUFFER_PLACEMENTS", "DATA_AXIS", "batch_sharding", "compile_member_chunk", "compile_sharded_chunk",
+    "compile_sharded_init", "describe", "initialize_distributed", "make_mesh", "member_shardings", "replicated",
+    "shard_members", "shard_state", "state_shardings",
 ]
