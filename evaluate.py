@@ -71,7 +71,8 @@ def evaluate_random_targets(policy, args) -> dict:
     import numpy as np
 
     from envs import Reacher3D, Reacher3DEnv
-    from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy
+    from snntd3_jax.energy import energy_report
+    from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy, visited_observations
 
     radius = args.success_radius or policy.config.success_radius
     if args.backend == "mjx":
@@ -79,13 +80,18 @@ def evaluate_random_targets(policy, args) -> dict:
         key = jax.random.PRNGKey(args.seed)
         run = jax.jit(lambda params, k: evaluate_mjx(env, lambda obs: policy.module.apply(params, obs, policy.neuron), k, args.episodes))
         metrics = jax.device_get(run(policy.params, key))
-        observations = np.asarray(jax.vmap(env.reset)(jax.random.split(key, 1000)).obs)
-        call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)
         device = jax.devices()[0].device_kind
     else:
         act = policy.numpy_policy() if args.policy_impl == "numpy" else policy
         metrics, call_s = evaluate_classic(act, args.seed, args.episodes, Reacher3DEnv(episode_length=policy.config.episode_length, success_radius=radius))
         device = "cpu (numpy)" if args.policy_impl == "numpy" else jax.devices()[0].device_kind
+    # the energy proxy and the timing over states the policy visits in this evaluation's episodes
+    observations = visited_observations(
+        Reacher3D(episode_length=policy.config.episode_length), policy.apply, min(args.episodes, 1000), 100, args.seed
+    )
+    if args.backend == "mjx":
+        call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)
+    energy = energy_report(policy, observations)
     results = {
         "checkpoint": str(args.checkpoint),
         "backend": args.backend,
@@ -96,6 +102,7 @@ def evaluate_random_targets(policy, args) -> dict:
         "exec_time_ms_median": float(np.median(call_s) * 1e3),
         "exec_time_ms_p95": float(np.percentile(call_s, 95) * 1e3),
         "exec_device": device,
+        **{k if k.startswith("energy") else f"energy_{k}": v for k, v in energy.items() if not isinstance(v, (list, dict))},
     }
     return results
 

@@ -40,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="continue the run in DIR from its latest checkpoint (its config.json; options given here override it)")
     parser.add_argument("--sweep", type=str, default=None, metavar='"KEY=V1,V2 ..."',
                         help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.sweep)")
+    parser.add_argument("--devices", type=int, default=None, metavar="N",
+                        help="devices to spread the envs and each replayed batch over (default: all local devices; "
+                             "--num-envs and --batch-size are totals); several hosts: see docs/multi_gpu.md")
     parser.add_argument("--no-compile-cache", action="store_true", help="do not use the persistent XLA compilation cache")
     return parser
 
@@ -64,8 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
 
-    from snntd3_jax import runtime
+    from snntd3_jax import runtime, sharding
 
+    sharding.initialize_distributed()  # a no-op unless a multi-host launch is detected
     runtime.configure(config.matmul_precision, compilation_cache=not args.no_compile_cache)
     from snntd3_jax.loop import TrainingDiverged, run_training
 
@@ -82,11 +86,11 @@ def main(argv: list[str] | None = None) -> int:
 
     run_dir = args.resume or args.out or Path("runs") / f"{config.actor}_seed{config.seed}"
     try:
-        summary = run_training(config, run_dir, resume=args.resume is not None)
+        summary = run_training(config, run_dir, resume=args.resume is not None, devices=args.devices)
     except TrainingDiverged as err:
         print(f"train.py: training stopped: {err}", file=sys.stderr)
         return 3
-    except CheckpointError as err:
+    except (CheckpointError, ValueError) as err:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
     last = summary["last_eval"] or {}

@@ -25,29 +25,12 @@ DEFAULT_CHECKPOINT = Path("checkpoints/reacher3d_snn")
 
 
 def collect_observations(policy, envs: int, steps: int, seed: int):
-    """(envs, 18) float32: one observation per random-target episode, at a random step of it."""
-    import jax
-    import jax.numpy as jnp
-    import numpy as np
-
+    """(envs, 18) float32 observations of the random-target evaluation (see visited_observations)."""
     from envs import Reacher3D
+    from snntd3_jax.evaluation import visited_observations
 
     env = Reacher3D(episode_length=max(policy.config.episode_length, steps))
-    key_reset, key_pick = jax.random.split(jax.random.PRNGKey(seed))
-
-    @jax.jit
-    def rollout(params, keys):
-        state = jax.vmap(env.reset)(keys)
-
-        def body(state, _):
-            obs = state.obs
-            return jax.vmap(env.step)(state, policy.module.apply(params, obs, policy.neuron)), obs
-
-        return jax.lax.scan(body, state, None, length=steps)[1]  # (steps, envs, 18)
-
-    trajectory = rollout(policy.params, jax.random.split(key_reset, envs))
-    pick = jax.random.randint(key_pick, (envs,), 0, steps)
-    return np.asarray(trajectory[pick, jnp.arange(envs)], np.float32)
+    return visited_observations(env, policy.apply, envs, steps, seed)
 
 
 def markdown_table(report: dict) -> str:

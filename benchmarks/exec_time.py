@@ -2,7 +2,7 @@
 """SAN execution time per action at batch 1: plain numpy, JAX on the CPU, JAX on the GPU.
 
 The observations are 1,000 states of the random-target task visited by the policy itself
-(200 envs x 5 snapshots of an MJX rollout). Each implementation is timed per call with
+(one per episode, at a random step of its first 100). Each implementation is timed per call with
 ``time.perf_counter`` around the call and, for JAX, ``block_until_ready`` (so asynchronous
 dispatch is not mistaken for execution), after 50 untimed calls. All three must produce the
 same actions; the table gives the largest difference from the numpy actions.
@@ -21,21 +21,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from snntd3_jax.evaluation import time_policy
+from snntd3_jax.evaluation import time_policy, visited_observations
 from snntd3_jax.policy import load_policy
-
-
-def visited_observations(policy, count: int = 1000) -> np.ndarray:
-    env = envs.Reacher3D()
-    n = count // 5
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(2027), n))
-    step = jax.jit(lambda s: jax.vmap(env.step)(s, policy.apply(s.obs)))
-    snapshots = []
-    for t in range(100):
-        state = step(state)
-        if t % 20 == 0:
-            snapshots.append(np.asarray(state.obs))
-    return np.concatenate(snapshots)[:count].astype(np.float32)
 
 
 def cpu_name() -> str:
@@ -56,7 +43,7 @@ def main() -> None:
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
     policy = load_policy(args.checkpoint)
-    obs = visited_observations(policy)
+    obs = visited_observations(envs.Reacher3D(), policy.apply, 1000, 100, 2027)
     numpy_fn = policy.numpy_policy()
     reference = np.stack([numpy_fn(o) for o in obs])
     rows = [{"implementation": "numpy (CPU)", "device": cpu_name(), "times": time_policy(numpy_fn, obs), "max_diff": 0.0}]

@@ -113,3 +113,29 @@ def time_policy(policy: Callable, observations: np.ndarray, block: Callable = la
         block(policy(obs))
         times[i] = time.perf_counter() - start
     return times
+
+
+def visited_observations(env: Reacher3D, policy: Callable[[jax.Array], jax.Array], episodes: int, steps: int, seed: int):
+    """(episodes, 18) float32: one observation per random-target episode, at a random step of it.
+
+    Each episode (fresh start and target from ``seed``) runs ``steps`` steps under ``policy``;
+    the observation is drawn uniformly from those steps, so the set covers the reaching
+    motion and the hold, not only the start at rest. ``steps`` must not exceed the env's
+    episode length (no reset happens inside the window).
+    """
+    if steps > env.episode_length:
+        raise ValueError(f"steps ({steps}) must not exceed the episode length ({env.episode_length})")
+    key_reset, key_pick = jax.random.split(jax.random.PRNGKey(seed))
+
+    @jax.jit
+    def rollout(keys):
+        state = jax.vmap(env.reset)(keys)
+
+        def body(state, _):
+            return jax.vmap(env.step)(state, policy(state.obs)), state.obs
+
+        return jax.lax.scan(body, state, None, length=steps)[1]  # (steps, episodes, 18)
+
+    trajectory = rollout(jax.random.split(key_reset, episodes))
+    pick = jax.random.randint(key_pick, (episodes,), 0, steps)
+    return np.asarray(trajectory[pick, jnp.arange(episodes)], np.float32)

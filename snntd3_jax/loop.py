@@ -20,6 +20,7 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
+from snntd3_jax import sharding
 from snntd3_jax.checkpoint import RunCheckpoints, export_policy, write_config
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import ChunkMetrics, make_train
@@ -103,11 +104,15 @@ def run_training(
     resume: bool = False,
     echo: Callable[[str], None] = print,
     max_chunks: int | None = None,
+    devices: int | None = None,
 ) -> dict[str, Any]:
     """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
 
     ``resume`` continues from the latest checkpoint of ``run_dir``. ``max_chunks`` stops after
-    that many chunks in this call (used by tests to simulate an interruption).
+    that many chunks in this call (used by tests to simulate an interruption). ``devices``
+    (default: all) spreads the envs over a device mesh and splits each replayed batch, so
+    that the gradients are averaged across devices (see docs/multi_gpu.md); ``num_envs`` and
+    ``batch_size`` are totals over the devices.
     """
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -128,15 +133,31 @@ def run_training(
     previous_handler = signal.signal(signal.SIGINT, on_sigint) if _main_thread() else None
     try:
         key = jax.random.PRNGKey(config.seed)
-        init, compile_s = _compile(trainer.init, key, hp)
+        mesh = sharding.make_mesh(devices)
+        multi = mesh.devices.size > 1
+        if multi:
+            shardings = sharding.state_shardings(
+                jax.eval_shape(trainer.init, key, hp), mesh, config.num_envs, config.buffer_capacity
+            )
+            if config.batch_size % mesh.devices.size:
+                raise ValueError(f"batch_size ({config.batch_size}) must be divisible by the number of devices ({mesh.devices.size})")
+            trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
+            init, compile_s = sharding.compile_sharded_init(trainer, key, hp, shardings)
+        else:
+            init, compile_s = _compile(trainer.init, key, hp)
         state = init(key, hp)
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
         if resume and checkpoints.latest_step() is not None:
             state, meta = checkpoints.restore(state)
+            if multi:
+                state = sharding.shard_state(state, shardings)
             echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
         elif resume:
             echo(f"no checkpoint in {run_dir}; starting fresh")
-        chunk_fn, seconds = _compile(trainer.chunk, state, hp, donate=True)
+        if multi:
+            chunk_fn, seconds = sharding.compile_sharded_chunk(trainer, state, hp, shardings)
+        else:
+            chunk_fn, seconds = _compile(trainer.chunk, state, hp, donate=True)
         compile_s += seconds
         eval_fn, seconds = _compile(
             lambda params, k: trainer.evaluate(params, k, hp), state.learner.actor_params, key
@@ -146,7 +167,7 @@ def run_training(
         echo(
             f"{config.actor} actor, {config.num_envs} envs, {config.total_chunks} chunks of "
             f"{config.iters_per_chunk} iterations x {config.updates_per_iter} updates; "
-            f"compiled in {compile_s:.1f}s on {jax.devices()[0].device_kind}"
+            f"compiled in {compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}"
         )
         logger = _Logger(run_dir, append=resume, echo=echo)
         eval_key = jax.random.PRNGKey(config.seed + EVAL_SEED_OFFSET)

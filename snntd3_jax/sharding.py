@@ -40,7 +40,8 @@ from typing import Any
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 DATA_AXIS = "data"
 
@@ -141,13 +142,15 @@ def member_shardings(batched_state, mesh: Mesh):
 def shard_state(state, shardings):
     """``state`` placed as ``shardings`` says (``jax.device_put`` per leaf).
 
-    With several processes every process must hold the same full ``state`` (a fresh init
-    with the same seed, or a restored checkpoint); each then places its own shards.
+    With several processes every process must hold the same full ``state`` on the host
+    (leaves already placed as ``shardings`` are kept); each then places its own shards.
     """
     if jax.process_count() == 1:
         return jax.device_put(state, shardings)
 
     def place(x, sharding):
+        if isinstance(x, jax.Array) and x.sharding.is_equivalent_to(sharding, x.ndim):
+            return x  # already placed, e.g. restored by orbax with the sharded state as template
         host = np.asarray(x)
         return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
 

@@ -55,6 +55,9 @@ class TD3:
         self.critic = critic
         self.policy_delay = int(policy_delay)
         self.batch_size = int(batch_size)
+        # Set by the host loop on a multi-device mesh: each replayed batch is split over the
+        # devices, so each computes the gradient of its share and XLA sums them (all-reduce).
+        self.batch_sharding = None
 
     def init(self, key: jax.Array, obs_size: int, action_size: int) -> LearnerState:
         k_actor, k_critic = jax.random.split(key)
@@ -128,6 +131,8 @@ class TD3:
             losses, q_means = [], []
             for i in range(self.policy_delay):
                 batch = buffer_sample(buffer, keys[2 * i], self.batch_size)
+                if self.batch_sharding is not None:
+                    batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
                 state, loss, q_mean = self.critic_update(state, batch, keys[2 * i + 1], hp)
                 losses.append(loss)
                 q_means.append(q_mean)

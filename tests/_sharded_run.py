@@ -17,14 +17,14 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
-from conftest import tiny_config  # noqa: E402  (also sets the float32 matmul precision)
+import jax
+import jax.numpy as jnp
+import numpy as np
+from conftest import tiny_config  # also sets the float32 matmul precision
 
-from snntd3_jax import sharding  # noqa: E402
-from snntd3_jax.sweep import stack_hyperparams  # noqa: E402
-from snntd3_jax.trainer import make_train  # noqa: E402
+from snntd3_jax import sharding
+from snntd3_jax.sweep import stack_hyperparams
+from snntd3_jax.trainer import make_train
 
 CHUNKS = 2
 DEVICES = 4
@@ -94,6 +94,13 @@ def main() -> None:
         compiled = {name: future.result() for name, future in futures.items()}
 
     result: dict = {"devices": jax.device_count()}
+    odd = tiny_config(num_envs=6, buffer_size=240)  # the capacity is a multiple of num_envs: one check covers both
+    try:
+        odd_state = jax.eval_shape(make_train(odd).init, key, odd.hyperparams())
+        sharding.state_shardings(odd_state, mesh, odd.num_envs, odd.buffer_capacity, buffer="sharded")
+        result["indivisible_error"] = None
+    except ValueError as err:
+        result["indivisible_error"] = str(err)
     single, single_metrics = run(compiled["single"], fresh, hp)
     result["learned"] = bool(single_metrics.critic_loss != 0)
     for placement in sharding.BUFFER_PLACEMENTS:
