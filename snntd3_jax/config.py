@@ -45,7 +45,7 @@ class TrainConfig:
     num_envs: int = 256
     """Parallel MJX environments."""
     total_steps: int = 20_000_000
-    """Env steps (summed over envs) after which training stops."""
+    """Env steps (summed over envs) after which training stops, rounded up to whole chunks."""
     seed: int = 0
     """Seed of the run (parameters, envs, exploration, replay sampling)."""
     actor: str = "snn"
