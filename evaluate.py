@@ -87,7 +87,8 @@ def evaluate_random_targets(policy, args) -> dict:
         device = "cpu (numpy)" if args.policy_impl == "numpy" else jax.devices()[0].device_kind
     # the energy proxy and the timing over states the policy visits in this evaluation's episodes
     observations = visited_observations(
-        Reacher3D(episode_length=policy.config.episode_length), policy.apply, min(args.episodes, 1000), 100, args.seed
+        Reacher3D(episode_length=policy.config.episode_length), policy.apply, min(args.episodes, 1000),
+        min(100, policy.config.episode_length), args.seed
     )
     if args.backend == "mjx":
         call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)

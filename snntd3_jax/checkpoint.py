@@ -10,6 +10,7 @@ evaluations). A policy directory (what ``export_policy`` writes, and what is rel
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -48,10 +49,21 @@ class RunCheckpoints:
 
     def __init__(self, run_dir: str | Path, max_to_keep: int = 3, read_only: bool = False):
         self.run_dir = Path(run_dir).resolve()
-        options = ocp.CheckpointManagerOptions(max_to_keep=max_to_keep, create=not read_only, read_only=read_only)
-        self.manager = ocp.CheckpointManager(
-            self.run_dir / "checkpoints", options=options, item_names=("state", "actor", "meta")
+        if read_only:  # orbax warns that a read-only manager keeps no new checkpoints: we know
+            max_to_keep = None
+        options = ocp.CheckpointManagerOptions(
+            max_to_keep=max_to_keep, create=not read_only, read_only=read_only, save_interval_steps=0 if read_only else 1
         )
+        absl_logger = logging.getLogger("absl")
+        level = absl_logger.level
+        if read_only:  # orbax logs a warning that the directory is read-only, which we asked for
+            absl_logger.setLevel(logging.ERROR)
+        try:
+            self.manager = ocp.CheckpointManager(
+                self.run_dir / "checkpoints", options=options, item_names=("state", "actor", "meta")
+            )
+        finally:
+            absl_logger.setLevel(level)
 
     def latest_step(self) -> int | None:
         return self.manager.latest_step()
@@ -69,33 +81,25 @@ class RunCheckpoints:
         )
         self.manager.wait_until_finished()
 
-    def restore(self, template_state, step: int | None = None):
-        """Returns (state, meta) of ``step`` (default: the latest), shaped like ``template_state``."""
+    def _restore(self, step: int | None, what: str, **items):
+        """Restores ``items`` (orbax restore args) and ``meta`` of ``step`` (default: the latest)."""
         step = self.latest_step() if step is None else step
         if step is None:
             raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
         try:
-            restored = self.manager.restore(
-                step,
-                args=ocp.args.Composite(
-                    state=ocp.args.StandardRestore(_abstract(_flatten(template_state))), meta=ocp.args.JsonRestore()
-                ),
-            )
+            return self.manager.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore(), **items))
         except Exception as err:  # orbax raises many types; the caller wants one line
-            raise CheckpointError(f"cannot restore {self.run_dir} step {step}: {_first_line(err)}") from None
+            raise CheckpointError(f"cannot restore {what} of {self.run_dir} step {step}: {_first_line(err)}") from None
+
+    def restore(self, template_state, step: int | None = None):
+        """Returns (state, meta) of ``step`` (default: the latest), shaped like ``template_state``."""
+        target = ocp.args.StandardRestore(_abstract(_flatten(template_state)))
+        restored = self._restore(step, "the training state", state=target)
         return _unflatten(template_state, restored["state"]), restored["meta"]
 
     def restore_actor(self, template_params, step: int | None = None):
-        step = self.latest_step() if step is None else step
-        if step is None:
-            raise CheckpointError(f"no checkpoint in {self.run_dir / 'checkpoints'}")
-        try:
-            restored = self.manager.restore(
-                step,
-                args=ocp.args.Composite(actor=ocp.args.StandardRestore(_abstract(template_params)), meta=ocp.args.JsonRestore()),
-            )
-        except Exception as err:
-            raise CheckpointError(f"cannot restore the actor of {self.run_dir} step {step}: {_first_line(err)}") from None
+        """Returns (actor parameters, meta) of ``step`` (default: the latest)."""
+        restored = self._restore(step, "the actor", actor=ocp.args.StandardRestore(_abstract(template_params)))
         return restored["actor"], restored["meta"]
 
     def close(self) -> None:

@@ -116,7 +116,9 @@ def run_training(
     """
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_config(run_dir, config)
+    primary = jax.process_index() == 0  # with several hosts only process 0 writes logs and files
+    if primary:
+        write_config(run_dir, config)
     wall_start = time.perf_counter()
     trainer = make_train(config)
     hp = config.hyperparams()
@@ -169,7 +171,7 @@ def run_training(
             f"{config.iters_per_chunk} iterations x {config.updates_per_iter} updates; "
             f"compiled in {compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}"
         )
-        logger = _Logger(run_dir, append=resume, echo=echo)
+        logger = _Logger(run_dir, append=resume, echo=echo) if primary else None
         eval_key = jax.random.PRNGKey(config.seed + EVAL_SEED_OFFSET)
         last_saved = meta["chunk"]
         chunk = meta["chunk"]
@@ -229,9 +231,10 @@ def run_training(
                     meta["first_success"] = record
                 if config.stop_success > 0 and success >= config.stop_success:
                     stop["requested"] = True
-                    echo(f"evaluation reached {success:.3f} >= {config.stop_success}: stopping")
-            logger.row(row)
-            echo(_progress_line(config, chunk, row))
+                    echo(f"evaluation: reached and held both >= {config.stop_success} (lower of the two {success:.3f}): stopping")
+            if logger is not None:
+                logger.row(row)
+                echo(_progress_line(config, chunk, row))
             meta["chunk"] = chunk
             if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
                 checkpoints.save(chunk, state, _jsonable(meta))
@@ -251,9 +254,10 @@ def run_training(
             "last_eval": meta["evals"][-1] if meta["evals"] else None,
             "first_success": meta["first_success"],
         }
-        export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
-        (run_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
-        _plot_curve(run_dir)
+        if primary:
+            export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
+            (run_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+            _plot_curve(run_dir)
         return summary
     finally:
         if logger is not None:

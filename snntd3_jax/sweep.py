@@ -144,8 +144,14 @@ def device_memory_bytes() -> int | None:
     return None
 
 
-def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[[str], None] = print) -> list[dict[str, Any]]:
-    """Trains every member of the sweep; returns the per-member rows written to sweep.csv."""
+@dataclasses.dataclass
+class SweepResult:
+    rows: list[dict[str, Any]]  # one per member, as in sweep.csv
+    learners: list[Any]  # each member's final LearnerState (on the host), in the rows' order
+
+
+def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[[str], None] = print) -> SweepResult:
+    """Trains every member of the sweep; returns the rows written to sweep.csv and the final learners."""
     sweep = parse_sweep(spec)
     configs = members(base, sweep)
     out_dir = Path(out_dir).resolve()
@@ -170,6 +176,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
             )
 
     rows: list[dict[str, Any]] = []
+    learners: list[Any] = []
     log_path = out_dir / "sweep_log.csv"
     with open(log_path, "w", newline="") as log_file:
         log = csv.writer(log_file)
@@ -212,7 +219,9 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                     echo(f"group {g}: time budget of {cfg.time_budget_s:.0f}s reached")
                     break
             train_wall = train_s
+            host_learners = jax.device_get(state.learner)
             for i, config in enumerate(group.configs):
+                learners.append(jax.tree.map(lambda x: x[i], host_learners))
                 member_eval = jax.tree.map(lambda x: x[i], evals).summary()
                 row = {k: getattr(config, k) for k in sweep}
                 row.update(
@@ -239,7 +248,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
     (out_dir / "sweep.json").write_text(json.dumps({"sweep": sweep, "rows": rows, "best": best_row}, indent=2) + "\n")
     _plot(rows, sweep, out_dir / "sweep.png")
     echo(f"best member {best_row}: policy in {out_dir / 'best'}")
-    return rows
+    return SweepResult(rows=rows, learners=learners)
 
 
 def summary_table(rows: list[dict[str, Any]], config_keys: list[str]) -> str:

@@ -1,6 +1,7 @@
 """Shared test settings: CPU-sized, float32 matmuls, offscreen rendering."""
 
 import os
+import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=true")
@@ -9,6 +10,9 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 jax.config.update("jax_default_matmul_precision", "highest")
+# Many tests compile the same tiny programs; a per-session persistent cache compiles each once.
+jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="snntd3_test_xla_"))
+jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 @pytest.fixture(scope="session")

@@ -28,11 +28,18 @@ def run_cli(*args):
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
 
 
-def test_train_then_evaluate_cli(tmp_path):
-    out = tmp_path / "run"
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory):
+    """One tiny run of the train.py CLI, shared by the CLI tests below."""
+    out = tmp_path_factory.mktemp("cli") / "run"
     train = run_cli("train.py", *TINY_ARGS, "--out", str(out))
     assert train.returncode == 0, train.stderr
-    assert "steps/s" in train.stdout and "done:" in train.stdout
+    return out, train.stdout
+
+
+def test_train_then_evaluate_cli(trained_run, tmp_path):
+    out, stdout = trained_run
+    assert "steps/s" in stdout and "done:" in stdout
     for name in ("config.json", "log.csv", "learning_curve.png", "summary.json", "policy/policy.json"):
         assert (out / name).is_file(), name
     assert RunCheckpoints(out, read_only=True).latest_step() == 3  # 48 steps / 4 envs / 4 iterations per chunk
@@ -104,3 +111,20 @@ def test_non_finite_training_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     assert meta["chunk"] == config.total_chunks
     for a, b in zip(jax.tree.leaves(good), jax.tree.leaves(kept)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_evaluate_imu_replay_cli(trained_run, tmp_path):
+    run_dir, _ = trained_run
+    out = tmp_path / "imu.json"
+    result = run_cli("evaluate.py", "--checkpoint", str(run_dir), "--imu", "synthetic", "--json", str(out),
+                     "--plot", str(tmp_path / "imu.png"))
+    assert result.returncode == 0, result.stderr
+    figures = json.loads(out.read_text())
+    for key in ("trials", "success_rate", "tracking_error_mm_median", "tracking_error_mm_p95",
+                "exec_time_ms_median", "exec_time_ms_p95"):
+        assert key in figures
+    assert figures["trials"] >= 50 and (tmp_path / "imu.png").is_file()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("index,timestamp,orientation_x\n1,abc,0.5\n")
+    broken = run_cli("evaluate.py", "--checkpoint", str(run_dir), "--imu", str(bad))
+    assert broken.returncode == 2 and "bad.csv" in broken.stderr and broken.stderr.strip().count("\n") == 0
