@@ -10,9 +10,10 @@ TD3 defaults follow Fujimoto et al. (2018) and the spiking TD3 of Akl et al. (20
 paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, policy delay
 2, tau 0.005, discount 0.99, exploration noise 0.1). Changes for many parallel envs: a
 larger batch (1024 instead of 256), since each iteration brings ``num_envs`` new
-transitions, and 8 gradient updates per iteration of 256 envs (each transition is sampled
-about 32 times), since on the GPU an update is cheaper than 256 env steps' worth of
-waiting; benchmarks/RESULTS.md has the measurements behind these choices.
+transitions, and 8 gradient updates per iteration of 256 envs (each transition is then
+sampled about 32 times), so that the learner keeps up with 256 envs' worth of data. These two
+were chosen, not tuned: benchmarks/RESULTS.md section 2 has the runs made with them and what
+else was tried.
 """
 
 from __future__ import annotations
