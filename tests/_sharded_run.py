@@ -73,6 +73,10 @@ def main() -> None:
         for placement in sharding.BUFFER_PLACEMENTS
     }
     fresh = jax.jit(trainer.init)(key, hp)
+    # What train.py --devices runs: as "replicated", plus each replayed batch split over the
+    # devices (data-parallel updates, gradients all-reduced), see snntd3_jax.loop.
+    parallel_trainer = make_train(config)
+    parallel_trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
 
     # A 4-member sweep (two seeds x two actor learning rates): vmapped, then one member per device.
     members = [tiny_config(seed=s, actor_lr=lr) for lr in (1e-3, 3e-4) for s in (0, 1)]
@@ -86,6 +90,7 @@ def main() -> None:
         "single": lambda: jax.jit(trainer.chunk).lower(fresh, hp).compile(),
         "replicated": lambda: sharding.compile_sharded_chunk(trainer, abstract, hp, shardings["replicated"])[0],
         "sharded": lambda: sharding.compile_sharded_chunk(trainer, abstract, hp, shardings["sharded"])[0],
+        "data_parallel": lambda: sharding.compile_sharded_chunk(parallel_trainer, abstract, hp, shardings["replicated"])[0],
         "sweep": lambda: jax.jit(jax.vmap(sweep_trainer.chunk)).lower(sweep_fresh, sweep_hp).compile(),
         "sweep_members": lambda: sharding.compile_member_chunk(sweep_trainer, sweep_fresh, sweep_hp, mesh)[0],
     }
@@ -103,11 +108,12 @@ def main() -> None:
         result["indivisible_error"] = str(err)
     single, single_metrics = run(compiled["single"], fresh, hp)
     result["learned"] = bool(single_metrics.critic_loss != 0)
-    for placement in sharding.BUFFER_PLACEMENTS:
+    for placement in (*sharding.BUFFER_PLACEMENTS, "data_parallel"):
+        layout = shardings["replicated" if placement == "data_parallel" else placement]
         if placement == "sharded":  # the resume path: a host-side state placed with device_put
-            start = sharding.shard_state(jax.device_get(fresh), shardings[placement])
+            start = sharding.shard_state(jax.device_get(fresh), layout)
         else:
-            start = sharding.compile_sharded_init(trainer, key, hp, shardings[placement])[0](key, hp)
+            start = sharding.compile_sharded_init(trainer, key, hp, layout)[0](key, hp)
         state, metrics = run(compiled[placement], start, hp)
         buffer_obs = state.buffer.data.obs
         result[placement] = {
@@ -119,6 +125,7 @@ def main() -> None:
             "env_state_split": all(split_over_devices(x) for x in jax.tree.leaves(state.env_state)),
             "buffer_obs_spec": str(buffer_obs.sharding.spec),
             "buffer_placed": split_over_devices(buffer_obs) if placement == "sharded" else replicated_over_devices(buffer_obs),
+            "hlo_all_reduces": compiled[placement].as_text().count("all-reduce("),
             "learner_replicated": all(replicated_over_devices(x) for x in jax.tree.leaves(state.learner)),
         }
 

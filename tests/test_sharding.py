@@ -52,6 +52,14 @@ def test_envs_are_split_over_the_devices(four_devices, placement):
     assert run["buffer_obs_spec"] == ("P('data',)" if placement == "sharded" else "P()")
 
 
+def test_data_parallel_updates_equal_the_single_device_run(four_devices):
+    """train.py --devices: envs split and each replayed batch split, gradients all-reduced."""
+    run = four_devices["data_parallel"]
+    assert run["params_allclose"], f"max parameter difference {run['max_param_diff']}"
+    assert run["env_state_split"] and run["learner_replicated"]
+    assert run["hlo_all_reduces"] > four_devices["replicated"]["hlo_all_reduces"], "the split batch adds gradient all-reduces"
+
+
 def test_sweep_members_one_per_device_equal_the_vmapped_run(four_devices):
     run = four_devices["sweep_members"]
     assert run["split"], "every leaf's member axis over 'data' on 4 devices"
