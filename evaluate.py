@@ -75,23 +75,21 @@ def evaluate_random_targets(policy, args) -> dict:
     from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy, visited_observations
 
     radius = args.success_radius or policy.config.success_radius
+    env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius)
+    # the energy proxy (and, on MJX, the timing) over states the policy visits on this seed's targets
+    observations = visited_observations(
+        env, policy.apply, min(args.episodes, 1000), min(100, policy.config.episode_length), args.seed
+    )
     if args.backend == "mjx":
-        env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius)
         key = jax.random.PRNGKey(args.seed)
         run = jax.jit(lambda params, k: evaluate_mjx(env, lambda obs: policy.module.apply(params, obs, policy.neuron), k, args.episodes))
         metrics = jax.device_get(run(policy.params, key))
+        call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)
         device = jax.devices()[0].device_kind
     else:
         act = policy.numpy_policy() if args.policy_impl == "numpy" else policy
         metrics, call_s = evaluate_classic(act, args.seed, args.episodes, Reacher3DEnv(episode_length=policy.config.episode_length, success_radius=radius))
         device = "cpu (numpy)" if args.policy_impl == "numpy" else jax.devices()[0].device_kind
-    # the energy proxy and the timing over states the policy visits in this evaluation's episodes
-    observations = visited_observations(
-        Reacher3D(episode_length=policy.config.episode_length), policy.apply, min(args.episodes, 1000),
-        min(100, policy.config.episode_length), args.seed
-    )
-    if args.backend == "mjx":
-        call_s = time_policy(lambda obs: policy.apply(obs), observations, jax.block_until_ready)
     energy = energy_report(policy, observations)
     results = {
         "checkpoint": str(args.checkpoint),

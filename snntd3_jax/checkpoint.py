@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 import orbax.checkpoint as ocp
 
 from snntd3_jax.config import TrainConfig
@@ -109,6 +110,19 @@ class RunCheckpoints:
 def _first_line(err: Exception) -> str:
     text = str(err).strip()
     return text.splitlines()[0][:300] if text else type(err).__name__
+
+
+def jsonable(value):
+    """``value`` with numpy scalars and arrays turned into plain Python, for ``json.dumps``."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
 
 
 def write_config(run_dir: str | Path, config: TrainConfig) -> None:

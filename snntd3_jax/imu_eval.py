@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-import numpy as np
-
+from snntd3_jax.checkpoint import jsonable
 from snntd3_jax.policy import Policy
 
 
@@ -53,17 +52,5 @@ def run_imu_evaluation(policy: Policy, args) -> int:
         plot_replay(result, args.plot)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(_plain(summary), indent=2) + "\n")
+        args.json.write_text(json.dumps(jsonable(summary), indent=2) + "\n")
     return 0
-
-
-def _plain(value):
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    return value

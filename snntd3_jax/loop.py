@@ -21,7 +21,7 @@ import jax
 import numpy as np
 
 from snntd3_jax import sharding
-from snntd3_jax.checkpoint import RunCheckpoints, export_policy, write_config
+from snntd3_jax.checkpoint import RunCheckpoints, export_policy, jsonable, write_config
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import ChunkMetrics, make_train
 
@@ -237,10 +237,10 @@ def run_training(
                 echo(_progress_line(config, chunk, row))
             meta["chunk"] = chunk
             if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
-                checkpoints.save(chunk, state, _jsonable(meta))
+                checkpoints.save(chunk, state, jsonable(meta))
                 last_saved = chunk
         if chunk != last_saved:
-            checkpoints.save(chunk, state, _jsonable(meta))
+            checkpoints.save(chunk, state, jsonable(meta))
         summary = {
             "run_dir": str(run_dir),
             "device": jax.devices()[0].device_kind,
@@ -256,7 +256,7 @@ def run_training(
         }
         if primary:
             export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
-            (run_dir / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+            (run_dir / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
             _plot_curve(run_dir)
         return summary
     finally:
@@ -271,16 +271,6 @@ def _main_thread() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.generic,)):
-        return value.item()
-    return value
 
 
 def _plot_curve(run_dir: Path) -> None:
