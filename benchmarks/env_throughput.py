@@ -137,6 +137,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200, help="steps per lax.scan call")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-default-options", action="store_true")
+    parser.add_argument("--skip-classic", action="store_true", help="MJX rows only (no classic rollout, no accuracy gap)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
@@ -152,13 +153,17 @@ def main() -> None:
         for n in args.envs:
             results["mjx_default_options"].append(time_mjx(slow, n, args.steps, args.repeats))
             print("default options", results["mjx_default_options"][-1], flush=True)
-    results["classic"] = time_classic(args.steps, batch_per_thread=64)
-    print("classic", results["classic"], flush=True)
-    results["accuracy"] = accuracy_gap()
-    print("accuracy", results["accuracy"], flush=True)
+    if args.skip_classic:
+        results["classic"] = {"threads": 0, "steps_per_s": float("nan")}
+    else:
+        results["classic"] = time_classic(args.steps, batch_per_thread=64)
+        print("classic", results["classic"], flush=True)
+        results["accuracy"] = accuracy_gap()
+        print("accuracy", results["accuracy"], flush=True)
 
     classic = results["classic"]["steps_per_s"]
-    print(f"\n| envs | MJX tuned steps/s | compile s | vs classic ({results['classic']['threads']} threads) | MJX default options steps/s |")
+    print(f"\nXLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    print(f"| envs | MJX tuned steps/s | compile s | vs classic ({results['classic']['threads']} threads) | MJX default options steps/s |")
     print("|---|---|---|---|---|")
     for i, row in enumerate(results["mjx"]):
         slow = results["mjx_default_options"][i]["steps_per_s"] if results["mjx_default_options"] else float("nan")

@@ -5,8 +5,10 @@ Each member is a full training run of the default config (256 envs, its own seed
 replay buffer); the members of a scan run as one vmapped program, exactly as
 ``train.py --sweep`` runs them. Timed: the chunk function (``iters_per_chunk`` iterations of
 acting and 8 updates each), after the warm-up (random actions, no updates) is over, median
-of ``--repeats`` calls after one untimed call. Compile time and device memory per member
-(state bytes plus XLA's temporaries) are reported apart.
+of ``--repeats`` calls after one untimed call. The programs for all member counts are
+compiled first, concurrently in threads, then timed one after another; compile time (per
+program, while the others compiled too) and device memory per member (state bytes plus XLA's
+temporaries) are reported apart.
 
     python benchmarks/scan_scaling.py --members 1 16 64 --json scan.json
 """
@@ -17,6 +19,7 @@ import argparse
 import dataclasses
 import json
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -27,16 +30,21 @@ from snntd3_jax.sweep import stack_hyperparams
 from snntd3_jax.trainer import make_train
 
 
-def measure(base: TrainConfig, members: int, repeats: int) -> dict:
+def compile_members(base: TrainConfig, members: int):
+    """The vmapped init and chunk of ``members`` seeds of ``base``; returns (programs, seconds)."""
     configs = [dataclasses.replace(base, seed=s) for s in range(members)]
     trainer = make_train(base)
     hp = stack_hyperparams(configs)
     keys = jnp.stack([jax.random.PRNGKey(c.seed) for c in configs])
-    init = jax.jit(jax.vmap(trainer.init))
     start = time.perf_counter()
-    state_shape = jax.eval_shape(init, keys, hp)
+    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
+    state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
     chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape, hp).compile()
-    compile_s = time.perf_counter() - start
+    return (keys, hp, init, chunk, state_shape), time.perf_counter() - start
+
+
+def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats: int) -> dict:
+    keys, hp, init, chunk, state_shape = programs
     state = jax.block_until_ready(init(keys, hp))
     while int(state.env_steps[0]) <= base.warmup_steps:  # leave the warm-up behind
         state, _ = chunk(state, hp)
@@ -75,14 +83,21 @@ def main() -> None:
     jax.config.update("jax_default_matmul_precision", "highest")
     base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor,
                        warmup_steps=args.warmup_steps)
+    start = time.perf_counter()
+    with ThreadPoolExecutor(len(args.members)) as pool:  # XLA compiles concurrently (GIL released)
+        futures = [pool.submit(compile_members, base, m) for m in args.members]
+        compiled = [f.result() for f in futures]
+    print(f"compiled {len(args.members)} scans concurrently in {time.perf_counter() - start:.1f}s", flush=True)
     rows = []
-    for members in args.members:
-        rows.append(measure(base, members, args.repeats))
+    for members, (programs, compile_s) in zip(args.members, compiled):
+        rows.append(measure(base, members, programs, compile_s, args.repeats))
         print(rows[-1], flush=True)
+        del programs
+    compiled.clear()
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
     print(f"\n{jax.devices()[0].device_kind}, {args.actor} actor, {args.num_envs} envs per member, "
           f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk")
-    print("| members | chunk s | time / time(1 member) | env steps/s (all members) | updates/s (all) | MiB per member | compile s |")
+    print("| members | chunk s | time / time(1 member) | env steps/s (all members) | updates/s (all) | MiB per member | compile s (concurrent) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['members']} | {r['chunk_s']:.3f} | {r['chunk_s'] / one:.2f} | {r['env_steps_per_s_total'] / 1e6:.2f}M | "

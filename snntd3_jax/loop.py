@@ -14,6 +14,7 @@ import csv
 import json
 import signal
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -91,10 +92,20 @@ def _progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
     )
 
 
-def _compile(fn, *args, donate: bool = False):
-    """AOT-compiles ``fn`` for ``args``; returns (compiled, seconds)."""
+def _compile_all(programs: dict[str, tuple]) -> tuple[dict[str, Any], float]:
+    """AOT-compiles ``{name: (fn, args, donate)}``; returns ({name: compiled}, seconds).
+
+    Lowering (Python) runs in turn; the XLA compilations run concurrently in threads, since
+    XLA releases the GIL and a GPU host has cores to spare while one program compiles.
+    """
     start = time.perf_counter()
-    compiled = jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*args).compile()
+    lowered = {
+        name: jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*args)
+        for name, (fn, args, donate) in programs.items()
+    }
+    with ThreadPoolExecutor(len(lowered)) as pool:
+        futures = {name: pool.submit(low.compile) for name, low in lowered.items()}
+        compiled = {name: future.result() for name, future in futures.items()}
     return compiled, time.perf_counter() - start
 
 
@@ -146,7 +157,13 @@ def run_training(
             trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
             init, compile_s = sharding.compile_sharded_init(trainer, key, hp, shardings)
         else:
-            init, compile_s = _compile(trainer.init, key, hp)
+            state_shape = jax.eval_shape(trainer.init, key, hp)
+            compiled, compile_s = _compile_all({
+                "init": (trainer.init, (key, hp), False),
+                "chunk": (trainer.chunk, (state_shape, hp), True),
+                "evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state_shape.learner.actor_params, key), False),
+            })
+            init, chunk_fn, eval_fn = compiled["init"], compiled["chunk"], compiled["evaluate"]
         state = init(key, hp)
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
         if resume and checkpoints.latest_step() is not None:
@@ -158,13 +175,11 @@ def run_training(
             echo(f"no checkpoint in {run_dir}; starting fresh")
         if multi:
             chunk_fn, seconds = sharding.compile_sharded_chunk(trainer, state, hp, shardings)
-        else:
-            chunk_fn, seconds = _compile(trainer.chunk, state, hp, donate=True)
-        compile_s += seconds
-        eval_fn, seconds = _compile(
-            lambda params, k: trainer.evaluate(params, k, hp), state.learner.actor_params, key
-        )
-        compile_s += seconds
+            compile_s += seconds
+            programs = {"evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state.learner.actor_params, key), False)}
+            compiled, seconds = _compile_all(programs)
+            eval_fn = compiled["evaluate"]
+            compile_s += seconds
         meta["compile_s"] = meta.get("compile_s", 0.0) + compile_s
         echo(
             f"{config.actor} actor, {config.num_envs} envs, {config.total_chunks} chunks of "

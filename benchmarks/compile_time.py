@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Compile time of the training programs (init, chunk, evaluation), cold and warm, per XLA flag set.
+
+Each variant runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache
+directory (cold); with ``--warm`` the same process is started a second time on the cache the
+first one filled (warm: what a user sees on the second ``train.py`` of the same config).
+Each process also times the compiled chunk (median of ``--repeats`` calls after one untimed
+call), so that a flag that compiles faster but runs slower is visible.
+
+With ``--concurrent`` the variants compile at the same time (one process each, enough cores
+on a GPU host); their chunk timings still run one at a time (a file lock), so the GPU is
+never shared while timed.
+
+    python benchmarks/compile_time.py --variant default= --variant no_autotune=--xla_gpu_autotune_level=0 --warm
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def worker(args: argparse.Namespace) -> dict:
+    """Runs in the child process: lower and compile each program, then time the chunk."""
+    import jax
+    import numpy as np
+
+    from snntd3_jax import runtime
+    from snntd3_jax.config import TrainConfig
+    from snntd3_jax.trainer import make_train
+
+    runtime.configure("highest", compilation_cache=args.cache_dir)
+    config = TrainConfig(num_envs=args.num_envs, actor=args.actor)
+    trainer = make_train(config)
+    hp = config.hyperparams()
+    key = jax.random.PRNGKey(0)
+    state_shape = jax.eval_shape(trainer.init, key, hp)
+    programs = {
+        "init": (jax.jit(trainer.init), (key, hp)),
+        "chunk": (jax.jit(trainer.chunk, donate_argnums=0), (state_shape, hp)),
+        "evaluate": (jax.jit(lambda p, k: trainer.evaluate(p, k, hp)), (state_shape.learner.actor_params, key)),
+    }
+    row: dict = {"lower_s": {}, "compile_s": {}}
+    compiled = {}
+    total_start = time.perf_counter()
+    for name, (fn, fn_args) in programs.items():
+        start = time.perf_counter()
+        lowered = fn.lower(*fn_args)
+        row["lower_s"][name] = time.perf_counter() - start
+        start = time.perf_counter()
+        compiled[name] = lowered.compile()
+        row["compile_s"][name] = time.perf_counter() - start
+    row["total_s"] = time.perf_counter() - total_start
+    print(f"[{args.name}] compiled in {row['total_s']:.1f}s {row['compile_s']}", file=sys.stderr, flush=True)
+    with open(args.lock, "a") as lock:  # one timing on the GPU at a time
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        state = compiled["init"](key, hp)
+        state, _ = compiled["chunk"](state, hp)  # untimed: finishes the warm-up and loads the program
+        times = []
+        for _ in range(args.repeats):
+            start = time.perf_counter()
+            state, metrics = compiled["chunk"](state, hp)
+            jax.block_until_ready(metrics)
+            times.append(time.perf_counter() - start)
+        fcntl.flock(lock, fcntl.LOCK_UN)
+    row["chunk_s"] = float(np.median(times))
+    row["env_steps_per_s"] = config.iters_per_chunk * config.num_envs / row["chunk_s"]
+    row["finite"] = bool(metrics.finite)
+    row["device"] = jax.devices()[0].device_kind
+    return row
+
+
+def spawn(name: str, flags: str, cache_dir: str, lock: str, args: argparse.Namespace) -> subprocess.Popen:
+    env = dict(os.environ)
+    env["XLA_FLAGS"] = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), flags) if x)
+    cmd = [sys.executable, __file__, "--worker", "--name", name, "--cache-dir", cache_dir, "--lock", lock,
+           "--num-envs", str(args.num_envs), "--actor", args.actor, "--repeats", str(args.repeats)]
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
+
+
+def collect(proc: subprocess.Popen, name: str, flags: str, phase: str) -> dict:
+    out, _ = proc.communicate()
+    lines = [line for line in out.splitlines() if line.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        return {"variant": name, "flags": flags, "phase": phase, "error": f"exit code {proc.returncode}"}
+    return {"variant": name, "flags": flags, "phase": phase, **json.loads(lines[-1])}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--variant", action="append", default=None, metavar="NAME=FLAGS",
+                        help="a name and the XLA_FLAGS to add (repeatable; default: one variant with no flags)")
+    parser.add_argument("--num-envs", type=int, default=256)
+    parser.add_argument("--actor", default="snn", choices=["snn", "mlp"])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--warm", action="store_true", help="also a second start on the filled cache")
+    parser.add_argument("--concurrent", action="store_true", help="compile the variants at the same time")
+    parser.add_argument("--json", default=None)
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--name", default="default", help=argparse.SUPPRESS)
+    parser.add_argument("--cache-dir", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--lock", default=None, help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.worker:
+        print(json.dumps(worker(args)), flush=True)
+        return
+
+    variants = []
+    for item in args.variant or ["default="]:
+        name, sep, flags = item.partition("=")
+        if not sep or not name:
+            parser.error(f"--variant wants NAME=FLAGS, got {item!r}")
+        variants.append((name, flags))
+    root = Path(tempfile.mkdtemp(prefix="snntd3_compile_"))
+    lock = str(root / "gpu.lock")
+    caches = {name: str(root / f"cache_{name}") for name, _ in variants}
+    rows = []
+    phases = ["cold", "warm"] if args.warm else ["cold"]
+    for phase in phases:
+        if args.concurrent:
+            procs = [(spawn(n, f, caches[n], lock, args), n, f) for n, f in variants]
+            rows += [collect(p, n, f, phase) for p, n, f in procs]
+        else:
+            for n, f in variants:
+                rows.append(collect(spawn(n, f, caches[n], lock, args), n, f, phase))
+        for row in rows[-len(variants):]:
+            print(json.dumps(row), flush=True)
+
+    print(f"\n{args.actor} actor, {args.num_envs} envs, compile in {'concurrent' if args.concurrent else 'sequential'} processes")
+    print("| variant | phase | init s | chunk s (compile) | evaluate s | total (lower+compile) s | chunk run s | env steps/s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['variant']} | {r['phase']} | {r['error']} | | | | | |")
+            continue
+        c = r["compile_s"]
+        print(f"| {r['variant']} | {r['phase']} | {c['init']:.1f} | {c['chunk']:.1f} | {c['evaluate']:.1f} | "
+              f"{r['total_s']:.1f} | {r['chunk_s']:.3f} | {r['env_steps_per_s'] / 1e3:.1f}k |")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"rows": rows}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

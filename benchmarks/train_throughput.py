@@ -1,0 +1,104 @@
+#!/usr/bin/env python3
+"""Throughput of the full train step: env steps/s and gradient updates/s, SAN and MLP actor.
+
+For each (actor, number of envs) the default config's chunk function (``--iters-per-chunk``
+iterations, each one env step in every env and ``updates_per_iter`` TD3 updates of batch
+``batch_size``) is compiled, run once untimed with the warm-up already over (so every timed
+iteration learns), and timed over ``--repeats`` calls (median). Gradient updates count critic
+updates; the actor and the targets are updated on every ``policy_delay``-th of them. All
+programs are compiled first, concurrently in threads (XLA releases the GIL), then timed one
+after another; compile time per program is reported apart.
+
+    python benchmarks/train_throughput.py --envs 256 1024 4096 --actors snn mlp --json tp.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import jax
+import numpy as np
+
+from snntd3_jax import runtime
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.trainer import make_train
+
+
+def _compile(trainer, hp, key):
+    start = time.perf_counter()
+    init = jax.jit(trainer.init).lower(key, hp).compile()
+    shape = jax.eval_shape(trainer.init, key, hp)
+    chunk = jax.jit(trainer.chunk, donate_argnums=0).lower(shape, hp).compile()
+    return init, chunk, time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--envs", type=int, nargs="+", default=[256, 1024, 4096])
+    parser.add_argument("--actors", nargs="+", default=["snn", "mlp"], choices=["snn", "mlp"])
+    parser.add_argument("--iters-per-chunk", type=int, default=50)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=6, help="programs compiled at the same time")
+    parser.add_argument("--no-compile-cache", action="store_true", help="cold compiles (no persistent cache)")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+    runtime.configure("highest", compilation_cache=not args.no_compile_cache)
+
+    cases = []
+    for actor in args.actors:
+        for n in args.envs:
+            config = TrainConfig(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
+            cases.append((config, make_train(config)))
+    key = jax.random.PRNGKey(0)
+    start = time.perf_counter()
+    with ThreadPoolExecutor(max(1, args.threads)) as pool:
+        futures = [pool.submit(_compile, trainer, config.hyperparams(), key) for config, trainer in cases]
+        compiled = [f.result() for f in futures]
+    compile_wall = time.perf_counter() - start
+    print(f"compiled {len(cases)} programs in {compile_wall:.1f}s wall-clock ({args.threads} threads)", flush=True)
+
+    rows = []
+    for (config, _), (init, chunk, compile_s) in zip(cases, compiled):
+        hp = config.hyperparams()
+        state = init(key, hp)
+        state, metrics = jax.block_until_ready(chunk(state, hp))  # untimed
+        times = []
+        for _ in range(args.repeats):
+            tick = time.perf_counter()
+            state, metrics = jax.block_until_ready(chunk(state, hp))
+            times.append(time.perf_counter() - tick)
+        seconds = float(np.median(times))
+        iters = config.iters_per_chunk
+        rows.append({
+            "actor": config.actor,
+            "num_envs": config.num_envs,
+            "chunk_s": seconds,
+            "env_steps_per_s": iters * config.num_envs / seconds,
+            "updates_per_s": iters * config.updates_per_iter / seconds,
+            "samples_per_s": iters * config.updates_per_iter * config.batch_size / seconds,
+            "compile_s": compile_s,
+            "finite": bool(metrics.finite),
+            "config": {k: v for k, v in dataclasses.asdict(config).items()
+                       if k in ("batch_size", "updates_per_iter", "timesteps", "hidden", "iters_per_chunk")},
+        })
+        print(rows[-1], flush=True)
+        del state, init, chunk
+
+    device = jax.devices()[0].device_kind
+    print(f"\n{device}, {args.iters_per_chunk} iterations per timed chunk, batch {TrainConfig.batch_size}, "
+          f"{TrainConfig.updates_per_iter} updates per iteration")
+    print("| actor | envs | env steps/s | gradient updates/s | compile s (concurrent) |")
+    print("|---|---:|---:|---:|---:|")
+    for r in rows:
+        print(f"| {r['actor']} | {r['num_envs']:,} | {r['env_steps_per_s'] / 1e3:.1f}k | {r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"device": device, "compile_wall_s": compile_wall, "rows": rows}, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
