@@ -1,14 +1,16 @@
 #!/usr/bin/env bash
-# GPU call (session 2): `run_all.py` stages scan (1, 16, 64 members) and throughput (train step at
-# 256 / 1,024 / 4,096 envs, SAN and MLP), each compiling its programs concurrently; then the
-# clean environment table (nothing else running on the host) if the call has time left.
+# GPU call (session 2): run_all.py stage mlp (the MLP actor, seed 1, the SAN seeds' training
+# budget), then stage throughput (train step at 256 / 1,024 / 4,096 envs, SAN and MLP, compiled
+# concurrently), then the clean environment table (nothing else running on the host), each only
+# if the call has time left for it.
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
-rm -rf /tmp/bench7
+rm -rf "$SNNTD3_CACHE_DIR" /tmp/bench7
+B=${BUDGET:-100}
 pack() { tar czf $OUT/bench7.tgz --exclude=checkpoints -C /tmp bench7; }
-python3 benchmarks/run_all.py --out /tmp/bench7 --stages scan --stage-timeout-s 270; pack
-python3 benchmarks/run_all.py --out /tmp/bench7 --stages throughput --stage-timeout-s 250; pack
-echo "elapsed ${SECONDS}s"
+python3 benchmarks/run_all.py --out /tmp/bench7 --stages mlp --seeds 1 --budget-s $B --stage-timeout-s $((B + 120)) \
+  | grep -vE "^\s+\[ "; pack; echo "elapsed ${SECONDS}s"
+python3 benchmarks/run_all.py --out /tmp/bench7 --stages throughput --stage-timeout-s 200; pack; echo "elapsed ${SECONDS}s"
 if [ $SECONDS -lt 400 ]; then
-  python3 benchmarks/run_all.py --out /tmp/bench7 --stages env --stage-timeout-s 190; pack
+  python3 benchmarks/run_all.py --out /tmp/bench7 --stages env --stage-timeout-s 180; pack
 fi
