@@ -105,6 +105,9 @@ class TrainConfig:
     """Steps per episode before truncation."""
     matmul_precision: str = "highest"
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
+    network_precision: str = "highest"
+    """Precision of the actor's and critics' matmuls alone (the physics keeps matmul_precision):
+    'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores."""
 
     def __post_init__(self):
         errors = []
@@ -130,6 +133,8 @@ class TrainConfig:
             errors.append("warmup_steps, eval_every, checkpoint_every and time_budget_s must be >= 0")
         if self.matmul_precision not in ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16"):
             errors.append(f"matmul_precision {self.matmul_precision!r} is not a JAX precision")
+        if self.network_precision not in ("highest", "high", "default"):
+            errors.append(f"network_precision must be 'highest', 'high' or 'default', got {self.network_precision!r}")
         if errors:
             raise ValueError("; ".join(errors))
 

@@ -16,6 +16,8 @@ network this is the same computation as stepping all layers together at each tim
 
 from __future__ import annotations
 
+import functools
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -30,15 +32,17 @@ class SpikingActor(nn.Module):
     timesteps: int = 5
     action_size: int = 3
     reset: str = "zero"
+    precision: str | None = None  # of the matmuls; None: JAX's default (see TrainConfig.network_precision)
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams, return_spikes: bool = False):
+        dense = functools.partial(nn.Dense, precision=self.precision)
         x = two_neuron_encode(obs)
-        current1 = nn.Dense(self.hidden, name="fc1")(x)
+        current1 = dense(self.hidden, name="fc1")(x)
         current1 = jnp.broadcast_to(current1, (self.timesteps,) + current1.shape)
         spikes1 = integrate_and_fire(current1, neuron, self.reset)  # (T, ..., hidden)
-        spikes2 = integrate_and_fire(nn.Dense(self.hidden, name="fc2")(spikes1), neuron, self.reset)
-        output_current = nn.Dense(self.action_size, name="fc3")(spikes2)  # (T, ..., 3)
+        spikes2 = integrate_and_fire(dense(self.hidden, name="fc2")(spikes1), neuron, self.reset)
+        output_current = dense(self.action_size, name="fc3")(spikes2)  # (T, ..., 3)
         membrane = jnp.sum(output_current, axis=0)  # integrators: no decay, no reset
         action = jnp.tanh(membrane / self.timesteps)
         if return_spikes:
@@ -51,13 +55,15 @@ class MLPActor(nn.Module):
 
     hidden: int = 256
     action_size: int = 3
+    precision: str | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams | None = None, return_spikes: bool = False):
+        dense = functools.partial(nn.Dense, precision=self.precision)
         x = two_neuron_encode(obs)
-        x = nn.relu(nn.Dense(self.hidden, name="fc1")(x))
-        hidden2 = nn.relu(nn.Dense(self.hidden, name="fc2")(x))
-        action = jnp.tanh(nn.Dense(self.action_size, name="fc3")(hidden2))
+        x = nn.relu(dense(self.hidden, name="fc1")(x))
+        hidden2 = nn.relu(dense(self.hidden, name="fc2")(x))
+        action = jnp.tanh(dense(self.action_size, name="fc3")(hidden2))
         if return_spikes:
             return action, {"activations1": x, "activations2": hidden2}
         return action
@@ -67,29 +73,34 @@ class Critic(nn.Module):
     """One Q network over the 36 encoded state values and the 3 actions (39 inputs)."""
 
     hidden: int = 256
+    precision: str | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        dense = functools.partial(nn.Dense, precision=self.precision)
         x = jnp.concatenate([two_neuron_encode(obs), action], axis=-1)
-        x = nn.relu(nn.Dense(self.hidden)(x))
-        x = nn.relu(nn.Dense(self.hidden)(x))
-        return nn.Dense(1)(x)[..., 0]
+        x = nn.relu(dense(self.hidden)(x))
+        x = nn.relu(dense(self.hidden)(x))
+        return dense(1)(x)[..., 0]
 
 
 class TwinCritic(nn.Module):
     """The twin critics of TD3: returns (q1, q2), each (...)."""
 
     hidden: int = 256
+    precision: str | None = None
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array):
-        return Critic(self.hidden, name="q1")(obs, action), Critic(self.hidden, name="q2")(obs, action)
+        q1 = Critic(self.hidden, self.precision, name="q1")(obs, action)
+        return q1, Critic(self.hidden, self.precision, name="q2")(obs, action)
 
 
-def make_actor(kind: str, hidden: int = 256, timesteps: int = 5, reset: str = "zero") -> nn.Module:
+def make_actor(kind: str, hidden: int = 256, timesteps: int = 5, reset: str = "zero",
+               precision: str | None = None) -> nn.Module:
     """The actor named by ``kind``: ``"snn"`` (spiking) or ``"mlp"`` (baseline)."""
     if kind == "snn":
-        return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset)
+        return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset, precision=precision)
     if kind == "mlp":
-        return MLPActor(hidden=hidden)
+        return MLPActor(hidden=hidden, precision=precision)
     raise ValueError(f"actor must be 'snn' or 'mlp', got {kind!r}")

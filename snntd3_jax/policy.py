@@ -36,7 +36,8 @@ class Policy:
     info: dict
 
     def __post_init__(self):
-        self.module = make_actor(self.config.actor, self.config.hidden, self.config.timesteps, self.config.reset)
+        c = self.config
+        self.module = make_actor(c.actor, c.hidden, c.timesteps, c.reset, c.network_precision)
         self.neuron = NeuronParams(
             threshold=jnp.float32(self.config.threshold),
             surrogate_beta=jnp.float32(self.config.surrogate_beta),

@@ -66,8 +66,9 @@ class Trainer:
     def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
         self.config = config
         self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius)
-        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset)
-        self.td3 = TD3(actor, TwinCritic(config.hidden), config.policy_delay, config.batch_size)
+        precision = config.network_precision
+        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision)
+        self.td3 = TD3(actor, TwinCritic(config.hidden, precision), config.policy_delay, config.batch_size)
 
     # -- state -------------------------------------------------------------------------
     def init(self, key: jax.Array, hp: HyperParams) -> TrainState:

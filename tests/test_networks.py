@@ -94,3 +94,18 @@ def test_mlp_and_critic_shapes():
     obs = jax.random.normal(jax.random.PRNGKey(2), (5, 18))
     q1, q2 = critic.apply(cparams, obs, jnp.zeros((5, 3)))
     assert q1.shape == (5,) and not np.allclose(q1, q2)
+
+
+def test_network_precision_reaches_every_matmul():
+    """With JAX's default at 'highest', network_precision='default' must reach the dots."""
+    obs, action = jnp.zeros((4, 18)), jnp.zeros((4, 3))
+    for precision, expected in (("default", "DEFAULT"), ("highest", "HIGHEST")):
+        actor, critic = make_actor("snn", hidden=8, timesteps=2, precision=precision), TwinCritic(8, precision)
+        a_params = actor.init(jax.random.PRNGKey(0), obs, NEURON)
+        c_params = critic.init(jax.random.PRNGKey(1), obs, action)
+        with jax.default_matmul_precision("highest"):
+            texts = [jax.jit(lambda p: actor.apply(p, obs, NEURON)).lower(a_params).as_text(),
+                     jax.jit(lambda p: critic.apply(p, obs, action)).lower(c_params).as_text()]
+        for text in texts:
+            dots = [line for line in text.splitlines() if "dot_general" in line]
+            assert dots and all(f"precision = [{expected}, {expected}]" in line for line in dots), dots[:1]
