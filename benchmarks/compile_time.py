@@ -4,8 +4,10 @@
 Each variant runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache
 directory (cold); with ``--warm`` the same process is started a second time on the cache the
 first one filled (warm: what a user sees on the second ``train.py`` of the same config).
-Each process also times the compiled chunk (median of ``--repeats`` calls after one untimed
-call), so that a flag that compiles faster but runs slower is visible.
+The programs are those of ``snntd3_jax.loop.training_programs`` (what ``train.py`` compiles),
+compiled one after another so that each has its own figure. Each process also times the
+compiled chunk (median of ``--repeats`` calls after one untimed call), so that a flag that
+compiles faster but runs slower is visible.
 
 With ``--concurrent`` the variants compile at the same time (one process each, enough cores
 on a GPU host); their chunk timings still run one at a time (a file lock), so the GPU is
@@ -34,6 +36,7 @@ def worker(args: argparse.Namespace) -> dict:
 
     from snntd3_jax import runtime
     from snntd3_jax.config import TrainConfig
+    from snntd3_jax.loop import training_programs
     from snntd3_jax.trainer import make_train
 
     runtime.configure("highest", compilation_cache=args.cache_dir)
@@ -41,18 +44,12 @@ def worker(args: argparse.Namespace) -> dict:
     trainer = make_train(config)
     hp = config.hyperparams()
     key = jax.random.PRNGKey(0)
-    state_shape = jax.eval_shape(trainer.init, key, hp)
-    programs = {
-        "init": (jax.jit(trainer.init), (key, hp)),
-        "chunk": (jax.jit(trainer.chunk, donate_argnums=0), (state_shape, hp)),
-        "evaluate": (jax.jit(lambda p, k: trainer.evaluate(p, k, hp)), (state_shape.learner.actor_params, key)),
-    }
     row: dict = {"lower_s": {}, "compile_s": {}}
     compiled = {}
     total_start = time.perf_counter()
-    for name, (fn, fn_args) in programs.items():
+    for name, (fn, fn_args, donate) in training_programs(trainer, key, hp).items():  # what train.py compiles
         start = time.perf_counter()
-        lowered = fn.lower(*fn_args)
+        lowered = jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*fn_args)
         row["lower_s"][name] = time.perf_counter() - start
         start = time.perf_counter()
         compiled[name] = lowered.compile()

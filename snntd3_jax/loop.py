@@ -92,6 +92,16 @@ def _progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
     )
 
 
+def training_programs(trainer, key: jax.Array, hp) -> dict[str, tuple]:
+    """What a run compiles: ``{name: (fn, example args, donate first arg)}`` for init, chunk, evaluate."""
+    state_shape = jax.eval_shape(trainer.init, key, hp)
+    return {
+        "init": (trainer.init, (key, hp), False),
+        "chunk": (trainer.chunk, (state_shape, hp), True),
+        "evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state_shape.learner.actor_params, key), False),
+    }
+
+
 def _compile_all(programs: dict[str, tuple]) -> tuple[dict[str, Any], float]:
     """AOT-compiles ``{name: (fn, args, donate)}``; returns ({name: compiled}, seconds).
 
@@ -157,12 +167,7 @@ def run_training(
             trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
             init, compile_s = sharding.compile_sharded_init(trainer, key, hp, shardings)
         else:
-            state_shape = jax.eval_shape(trainer.init, key, hp)
-            compiled, compile_s = _compile_all({
-                "init": (trainer.init, (key, hp), False),
-                "chunk": (trainer.chunk, (state_shape, hp), True),
-                "evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state_shape.learner.actor_params, key), False),
-            })
+            compiled, compile_s = _compile_all(training_programs(trainer, key, hp))
             init, chunk_fn, eval_fn = compiled["init"], compiled["chunk"], compiled["evaluate"]
         state = init(key, hp)
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
@@ -176,8 +181,7 @@ def run_training(
         if multi:
             chunk_fn, seconds = sharding.compile_sharded_chunk(trainer, state, hp, shardings)
             compile_s += seconds
-            programs = {"evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state.learner.actor_params, key), False)}
-            compiled, seconds = _compile_all(programs)
+            compiled, seconds = _compile_all({"evaluate": training_programs(trainer, key, hp)["evaluate"]})
             eval_fn = compiled["evaluate"]
             compile_s += seconds
         meta["compile_s"] = meta.get("compile_s", 0.0) + compile_s
