@@ -31,23 +31,27 @@ from envs import task
 from envs._mjx import mjx
 
 
-def default_options_env() -> envs.Reacher3D:
-    """The same arm with MuJoCo's default solver options."""
+def env_with_solver(iterations: int, ls_iterations: int) -> envs.Reacher3D:
+    """The same arm with other solver iteration counts."""
     env = envs.Reacher3D()
-    model = env.mj_model
-    model.opt.iterations, model.opt.ls_iterations = 100, 50
-    env.model = mjx.put_model(model)
+    env.mj_model.opt.iterations, env.mj_model.opt.ls_iterations = iterations, ls_iterations
+    env.model = mjx.put_model(env.mj_model)
     env._blank = mjx.make_data(env.model)
     return env
 
 
-def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int) -> dict:
+def default_options_env() -> envs.Reacher3D:
+    """The same arm with MuJoCo's default solver options."""
+    return env_with_solver(100, 50)
+
+
+def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int, unroll: int = 1) -> dict:
     def rollout_fn(state, key):
         def body(state, t):
             action = jax.random.uniform(jax.random.fold_in(key, t), (num_envs, 3), minval=-1.0, maxval=1.0)
             state = jax.vmap(env.step)(state, action)
             return state, state.reward[0]
-        return jax.lax.scan(body, state, jnp.arange(steps))
+        return jax.lax.scan(body, state, jnp.arange(steps), unroll=unroll)
 
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(jax.vmap(env.reset))(keys)

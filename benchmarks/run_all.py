@@ -127,7 +127,7 @@ def stage_mlp(args, out: Path) -> None:
 def stage_evaluate(args, out: Path) -> None:
     for run in sorted((out / "runs").glob("*_seed*")):
         if (run / "policy").exists() and not (run / "eval.json").exists():
-            _run(_py("evaluate.py", "--checkpoint", run, "--episodes", args.eval_episodes, "--seed", EVAL_SEED,
+            _run(_py("evaluate.py", "--checkpoint", run / "policy", "--episodes", args.eval_episodes, "--seed", EVAL_SEED,
                      "--json", run / "eval.json"), out, "evaluate")
 
 
@@ -148,7 +148,8 @@ def stage_exec(args, out: Path) -> None:
 
 def stage_scan(args, out: Path) -> None:
     _run(_py("benchmarks/scan_scaling.py", "--members", *args.scan_members, "--num-envs", args.num_envs,
-             "--iters-per-chunk", 25, "--warmup-steps", 0, "--json", out / "scan.json"), out, "scan")
+             "--iters-per-chunk", 25, "--warmup-steps", 0, "--network-precision", args.scan_precision,
+             "--json", out / "scan.json"), out, "scan")
 
 
 # -- rendering -----------------------------------------------------------------------------
@@ -289,6 +290,8 @@ def main() -> None:
     parser.add_argument("--throughput-envs", type=int, nargs="+", default=[256, 1024, 4096])
     parser.add_argument("--iters-per-chunk", type=int, default=50, help="throughput stage: iterations per timed chunk")
     parser.add_argument("--scan-members", type=int, nargs="+", default=[1, 16, 64])
+    parser.add_argument("--scan-precision", default="highest", choices=["highest", "high", "default"],
+                        help="scan stage: the networks' matmul precision (train.py --network-precision)")
     parser.add_argument("--stage-timeout-s", type=float, default=None, help="kill any one command after this long")
     args = parser.parse_args()
     STAGE_TIMEOUT["s"] = args.stage_timeout_s

@@ -78,11 +78,13 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--actor", default="snn")
     parser.add_argument("--warmup-steps", type=int, default=TrainConfig.warmup_steps)
+    parser.add_argument("--network-precision", default=TrainConfig.network_precision, choices=["highest", "high", "default"],
+                        help="matmul precision of actor and critics ('default': TF32 on a GPU); physics stays 'highest'")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
     base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor,
-                       warmup_steps=args.warmup_steps)
+                       warmup_steps=args.warmup_steps, network_precision=args.network_precision)
     start = time.perf_counter()
     with ThreadPoolExecutor(len(args.members)) as pool:  # XLA compiles concurrently (GIL released)
         futures = [pool.submit(compile_members, base, m) for m in args.members]
@@ -96,7 +98,8 @@ def main() -> None:
     compiled.clear()
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
     print(f"\n{jax.devices()[0].device_kind}, {args.actor} actor, {args.num_envs} envs per member, "
-          f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk")
+          f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk, "
+          f"network precision {args.network_precision!r}")
     print("| members | chunk s | time / time(1 member) | env steps/s (all members) | updates/s (all) | MiB per member | compile s (concurrent) |")
     print("|---|---|---|---|---|---|---|")
     for r in rows:

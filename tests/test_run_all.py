@@ -58,3 +58,17 @@ def test_median_not_reached_when_most_seeds_fail(run_all, tmp_path):
     _run(tmp_path, "snn_seed2", "snn", 2, None, None)
     _run(tmp_path, "snn_seed3", "snn", 3, None, None)
     assert "1 of 3 seeds reached it; median wall-clock not reached" in run_all.render(tmp_path)
+
+
+def test_evaluate_stage_evaluates_the_returned_policy(run_all, tmp_path):
+    """A run that came back from the GPU without its orbax checkpoints (only policy/) gets eval.json."""
+    import argparse
+    import shutil
+
+    released = Path(__file__).resolve().parents[1] / "checkpoints" / "reacher3d_snn"
+    run = tmp_path / "runs" / "snn_seed1"
+    shutil.copytree(released, run / "policy", ignore=shutil.ignore_patterns("*.png", "*.csv", "README.md"))
+    run_all.stage_evaluate(argparse.Namespace(eval_episodes=4), tmp_path)
+    result = json.loads((run / "eval.json").read_text())
+    assert result["episodes"] == 4
+    assert 0.0 <= result["held_rate"] <= result["reached_rate"] <= 1.0
