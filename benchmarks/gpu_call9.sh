@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # GPU call (session 3): env step variants at 256 / 65,536 envs (solver iterations, scan
-# unrolling); cold compile with and without XLA's GEMM autotuning; then, if the call has time
+# unrolling, automatic reset); cold compile with and without XLA's GEMM autotuning; then, if the call has time
 # left, the float32 scan on the same card as gpu_call8.sh's TF32 scan.
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
@@ -8,10 +8,10 @@ rm -rf /tmp/bench9; mkdir -p /tmp/bench9
 pack() { tar czf $OUT/bench9.tmp.tgz --exclude=checkpoints -C /tmp bench9 2>/dev/null && mv $OUT/bench9.tmp.tgz $OUT/bench9.tgz; }
 (while sleep 20; do pack; done) & PACKER=$!
 L=${LIMIT:-400}
-(cd benchmarks && timeout 120 python3 env_variants.py --envs 256 65536 --variant 2,4,1 --variant 1,4,1 --variant 2,4,8 \
-  --json /tmp/bench9/env_variants.json 2>&1 | tail -9 | tee /tmp/bench9/env_variants.log)
+(cd benchmarks && timeout 150 python3 env_variants.py --envs 256 65536 --variant 2,4,1 --variant 2,4,1,whole --variant 1,4,1 --variant 2,4,8 \
+  --json /tmp/bench9/env_variants.json 2>&1 | tail -11 | tee /tmp/bench9/env_variants.log)
 echo "elapsed ${SECONDS}s"; pack
-timeout 200 python3 benchmarks/compile_time.py --concurrent --repeats 1 --variant default= \
+[ $SECONDS -lt $((L - 200)) ] && timeout 200 python3 benchmarks/compile_time.py --concurrent --repeats 1 --variant default= \
   --variant no_autotune=--xla_gpu_autotune_level=0 --json /tmp/bench9/compile.json > /tmp/bench9/compile.log 2>&1
 tail -8 /tmp/bench9/compile.log; echo "elapsed ${SECONDS}s"; pack
 if [ $SECONDS -lt $((L - 150)) ]; then

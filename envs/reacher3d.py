@@ -75,6 +75,22 @@ def _zero_metrics(distance: jax.Array) -> EpisodeMetrics:
     )
 
 
+# The mjx.Data fields that mjx.step reads as inputs (MuJoCo's integration state, controls and
+# applied forces). Everything else in mjx.Data is recomputed from these by the next step, so
+# an automatic reset only has to select these: a where over the whole of mjx.Data (about 4 kB
+# an env) would double the memory traffic of the reset for nothing.
+_DATA_INPUTS = ("time", "qpos", "qvel", "act", "history", "qacc_warmstart", "plugin_state", "ctrl",
+                "qfrc_applied", "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata")
+
+
+def _select(finished: jax.Array, fresh: EnvState, stepped: EnvState) -> EnvState:
+    """``fresh`` where ``finished`` else ``stepped``; of mjx.Data only the input fields."""
+    where = lambda a, b: jnp.where(finished, a, b)  # noqa: E731
+    data = stepped.data.replace(**{f: where(getattr(fresh.data, f), getattr(stepped.data, f)) for f in _DATA_INPUTS})
+    rest = jax.tree.map(where, fresh.replace(data=None), stepped.replace(data=None))
+    return rest.replace(data=data)
+
+
 class Reacher3D:
     """The MJX environment. ``observation_size == 18``, ``action_size == 3``."""
 
@@ -186,8 +202,7 @@ class Reacher3D:
             metrics=metrics,
             key=key,
         )
-        fresh = self.reset(reset_key)
-        after = jax.tree.map(lambda a, b: jnp.where(finished, a, b), fresh, stepped)
+        after = _select(finished, self.reset(reset_key), stepped)
         return after.replace(
             final_obs=stepped.final_obs,
             reward=reward,
