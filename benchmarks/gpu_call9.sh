@@ -9,7 +9,7 @@ pack() { tar czf $OUT/bench9.tmp.tgz --exclude=checkpoints -C /tmp bench9 2>/dev
 (while sleep 20; do pack; done) & PACKER=$!
 L=${LIMIT:-400}
 (cd benchmarks && timeout 150 python3 env_variants.py --envs 256 65536 --variant 2,4,1 --variant 2,4,1,whole --variant 1,4,1 --variant 2,4,8 \
-  --json /tmp/bench9/env_variants.json 2>&1 | tail -11 | tee /tmp/bench9/env_variants.log)
+  --json /tmp/bench9/env_variants.json 2>&1 | tee /tmp/bench9/env_variants.log | tail -11)
 echo "elapsed ${SECONDS}s"; pack
 [ $SECONDS -lt $((L - 200)) ] && timeout 200 python3 benchmarks/compile_time.py --concurrent --repeats 1 --variant default= \
   --variant no_autotune=--xla_gpu_autotune_level=0 --json /tmp/bench9/compile.json > /tmp/bench9/compile.log 2>&1
