@@ -218,7 +218,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                 if out_of_time:
                     echo(f"group {g}: time budget of {cfg.time_budget_s:.0f}s reached")
                     break
-            train_wall = train_s
+            group_wall = time.perf_counter() - start  # init, chunks and evaluations; compile is apart
             host_learners = jax.device_get(state.learner)
             for i, config in enumerate(group.configs):
                 learners.append(jax.tree.map(lambda x: x[i], host_learners))
@@ -227,7 +227,8 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                 row.update(
                     group=g, member=i, reached_rate=member_eval["reached_rate"], held_rate=member_eval["held_rate"],
                     final_distance_mm_median=member_eval["final_distance_mm_median"], final_return=float(returns[i]),
-                    finite=bool(metrics.finite[i]), wall_clock_s=round(train_wall, 2), eval_s=round(eval_s, 2),
+                    finite=bool(metrics.finite[i]), wall_clock_s=round(group_wall, 2), train_s=round(train_s, 2),
+                    eval_s=round(eval_s, 2),
                     compile_s=round(group.compile_s, 2),
                 )
                 rows.append(row)
@@ -236,7 +237,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
                     best = (score, config, jax.device_get(jax.tree.map(lambda x: x[i], state.learner.actor_params)), row)
 
     fields = list(sweep) + ["reached_rate", "held_rate", "final_distance_mm_median", "final_return", "finite",
-                            "wall_clock_s", "eval_s", "compile_s", "group", "member"]
+                            "wall_clock_s", "train_s", "eval_s", "compile_s", "group", "member"]
     with open(out_dir / "sweep.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()

@@ -28,6 +28,8 @@ def test_two_by_two_scan_equals_four_single_runs(tmp_path):
     with open(tmp_path / "sweep" / "sweep.csv") as f:
         written = list(csv.DictReader(f))
     assert len(result.rows) == len(written) == 4
+    for row in written:  # the wall-clock of the member's group covers its training time
+        assert float(row["wall_clock_s"]) >= float(row["train_s"]) > 0
     for config, row, learner in zip(configs, result.rows, result.learners):
         hp = config.hyperparams()
         state = init(jax.random.PRNGKey(config.seed), hp)
