@@ -8,9 +8,8 @@
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
 rm -rf "$SNNTD3_CACHE_DIR" /tmp/bench
+start_packing bench  # what ran comes back even if the call is cut off
 B=${BUDGET:-100}
-pack() { tar czf $OUT/bench.tmp.tgz --exclude=checkpoints -C /tmp bench 2>/dev/null && mv $OUT/bench.tmp.tgz $OUT/bench.tgz; }
-(while sleep 20; do pack; done) & PACKER=$!  # what ran comes back even if the call is cut off
 L=${LIMIT:-560}  # seconds this call may run
 if [ "${SCAN:-0}" = 1 ]; then  # measured on 2026-12-12 (RESULTS.md section 5); SCAN=1 repeats it first
   python3 benchmarks/run_all.py --out /tmp/bench --stages scan --stage-timeout-s 280; pack; echo "elapsed ${SECONDS}s"
@@ -20,4 +19,4 @@ for s in ${SEEDS:-1 2 3}; do
   python3 benchmarks/run_all.py --out /tmp/bench --stages success --seeds $s --budget-s $B --stage-timeout-s $((B + 130)) \
     | grep -vE "^\s+\[ " ; pack; echo "elapsed ${SECONDS}s"
 done
-kill $PACKER; pack
+stop_packing

@@ -6,11 +6,12 @@
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
 rm -rf "$SNNTD3_CACHE_DIR" /tmp/bench7
+start_packing bench7  # what ran comes back even if the call is cut off
 B=${BUDGET:-100}
-pack() { tar czf $OUT/bench7.tgz --exclude=checkpoints -C /tmp bench7; }
 python3 benchmarks/run_all.py --out /tmp/bench7 --stages mlp --seeds 1 --budget-s $B --stage-timeout-s $((B + 120)) \
   | grep -vE "^\s+\[ "; pack; echo "elapsed ${SECONDS}s"
 python3 benchmarks/run_all.py --out /tmp/bench7 --stages throughput --stage-timeout-s 200; pack; echo "elapsed ${SECONDS}s"
 if [ $SECONDS -lt 400 ]; then
   python3 benchmarks/run_all.py --out /tmp/bench7 --stages env --stage-timeout-s 180; pack
 fi
+stop_packing

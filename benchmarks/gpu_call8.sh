@@ -4,9 +4,8 @@
 # around the solver's loops, then a TF32 training run (seed 4) if the call has time left.
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
-rm -rf /tmp/bench8; mkdir -p /tmp/bench8
-pack() { tar czf $OUT/bench8.tmp.tgz --exclude=checkpoints -C /tmp bench8 2>/dev/null && mv $OUT/bench8.tmp.tgz $OUT/bench8.tgz; }
-(while sleep 20; do pack; done) & PACKER=$!
+rm -rf /tmp/bench8
+start_packing bench8  # what ran comes back even if the call is cut off
 L=${LIMIT:-540}
 python3 benchmarks/run_all.py --out /tmp/bench8 --stages scan --scan-precision default --stage-timeout-s 280 | tail -8; pack; echo "elapsed ${SECONDS}s"
 CB_WHILE="--xla_gpu_enable_command_buffer=FUSION,CUBLAS,CUBLASLT,CUSTOM_CALL,CUDNN,WHILE,CONDITIONAL --xla_gpu_graph_min_graph_size=1"
@@ -16,4 +15,4 @@ if [ $SECONDS -lt $((L - 180)) ]; then
   python3 benchmarks/run_all.py --out /tmp/bench8 --stages success --seeds 4 --budget-s 100 --stage-timeout-s 230 \
     --train-args --network-precision default | grep -vE "^\s+\[ " | tail -12
 fi
-kill $PACKER; pack
+stop_packing

@@ -4,9 +4,8 @@
 # left, the float32 scan on the same card as gpu_call8.sh's TF32 scan.
 set -o pipefail
 source benchmarks/gpu_setup.sh || exit 1
-rm -rf /tmp/bench9; mkdir -p /tmp/bench9
-pack() { tar czf $OUT/bench9.tmp.tgz --exclude=checkpoints -C /tmp bench9 2>/dev/null && mv $OUT/bench9.tmp.tgz $OUT/bench9.tgz; }
-(while sleep 20; do pack; done) & PACKER=$!
+rm -rf /tmp/bench9
+start_packing bench9  # what ran comes back even if the call is cut off
 L=${LIMIT:-400}
 (cd benchmarks && timeout 150 python3 env_variants.py --envs 256 65536 --variant 2,4,1 --variant 2,4,1,whole --variant 1,4,1 --variant 2,4,8 \
   --json /tmp/bench9/env_variants.json 2>&1 | tee /tmp/bench9/env_variants.log | tail -11)
@@ -17,4 +16,4 @@ tail -8 /tmp/bench9/compile.log; echo "elapsed ${SECONDS}s"; pack
 if [ $SECONDS -lt $((L - 150)) ]; then
   python3 benchmarks/run_all.py --out /tmp/bench9 --stages scan --scan-precision highest --stage-timeout-s $((L - SECONDS - 10)) | tail -8
 fi
-kill $PACKER; pack
+stop_packing
