@@ -23,13 +23,20 @@
   keeps the constraint rows few, which is what makes MJX fast here; the collision flags of
   the task are computed from the same capsule geometry (envs/task.py).
 
-  Solver: Newton with 2 iterations and 4 line-search iterations; benchmarks/RESULTS.md
-  gives what this costs against MuJoCo's defaults.
+  Solver: Newton, one iteration with 4 line-search iterations, no warm start. From the
+  unconstrained acceleration one Newton step finds the active contacts and limits of this
+  small problem; warm-starting from the last step's acceleration made two iterations less
+  accurate, not more (measured, benchmarks/RESULTS.md section 1). One
+  iteration also removes the solver's while loop from MJX's step. Against MuJoCo's defaults
+  (100 iterations, 50 line-search iterations, warm start) under random torques the fingertip
+  stays within 0.16 mm on average (tests/test_solver_options.py; benchmarks/RESULTS.md).
 -->
 <mujoco model="reacher3d">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.01" gravity="0 0 -9.81" integrator="Euler" solver="Newton"
-          iterations="2" ls_iterations="4"/>
+          iterations="1" ls_iterations="4">
+    <flag warmstart="disable"/>
+  </option>
 
   <default>
     <geom contype="0" conaffinity="0" condim="1" density="1000" rgba="0.75 0.6 0.25 1"/>
