@@ -7,6 +7,11 @@ metrics in ``EnvState.last_episode`` (valid where ``EnvState.episode_done``).
 Bad actions under jit: a step cannot raise, so non-finite action entries are replaced by
 zero torque, the step is counted in ``EpisodeMetrics.bad_action_steps``, and finite actions
 are clipped into [-1, 1]. A wrongly shaped action is a trace-time ``ValueError``.
+
+Sensors: the arm's touch sensor is part of the model (classic MuJoCo computes it), but no
+observation, reward or metric reads it, and in MJX it is the dearest part of the step (the
+contact forces and their rays), so ``Reacher3D`` skips sensor evaluation unless built with
+``sensors=True``; ``data.sensordata`` then stays zero.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import os
 
 import jax
 import jax.numpy as jnp
+import mujoco
 from flax import struct
 from envs._mjx import mjx
 
@@ -102,12 +108,15 @@ class Reacher3D:
         xml_path: str | os.PathLike | None = None,
         episode_length: int = task.EPISODE_STEPS,
         success_radius: float = task.SUCCESS_RADIUS,
+        sensors: bool = False,
     ):
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
             raise ValueError(f"success_radius must be > 0, got {success_radius}")
         self.mj_model = load_model(xml_path)
+        if not sensors:
+            self.mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         self.model = mjx.put_model(self.mj_model)
         self.episode_length = int(episode_length)
         self.success_radius = float(success_radius)

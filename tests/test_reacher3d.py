@@ -97,6 +97,17 @@ def test_ground_flag_fires_when_driven_into_the_floor(mjx_env):
     assert int(states[-1].metrics.ground_steps) == int(ground.sum())
 
 
+def test_touch_sensor_only_when_asked_for(mjx_env):
+    pressed = [[0.0, 1.0, 0.0]] * 60  # fingertip pushed into the floor
+    with_sensor = envs.Reacher3D(sensors=True)
+    touch = _rollout(with_sensor, with_sensor.reset_to([0.0, 0.0, 0.0], np.zeros(3), [0.1, 0.0, 0.15]), pressed)
+    skipped = _rollout(mjx_env, mjx_env.reset_to([0.0, 0.0, 0.0], np.zeros(3), [0.1, 0.0, 0.15]), pressed)
+    assert float(touch[-1].data.sensordata[0]) > 0.01  # newtons on the fingertip site
+    assert float(touch[0].data.sensordata[0]) == 0.0
+    assert all(float(s.data.sensordata[0]) == 0.0 for s in skipped)
+    np.testing.assert_array_equal(np.asarray(touch[-1].obs), np.asarray(skipped[-1].obs))  # nothing else changes
+
+
 def test_self_flag_fires_in_a_self_colliding_pose(mjx_env):
     # upper arm raised 50 degrees, elbow folded fully: link 2 comes back onto the base column
     pose = np.array([0.0, -0.9, 2.8])
