@@ -5,8 +5,9 @@ The MJX figure is the whole ``Reacher3D.step`` (physics, observation, reward, au
 reset) vmapped over N envs inside one ``lax.scan`` of ``--steps`` steps, timed over repeated
 calls after a warm-up call; compile time is reported apart. The same is measured for the
 arm with MuJoCo's default solver options (100 iterations, 50 line-search iterations). The
-classic figure is ``mujoco.rollout`` with one thread per CPU core on the same MJCF and the
-same solver options. The accuracy line compares, on classic MuJoCo, our tuned solver options
+classic figures are ``mujoco.rollout`` with one thread per CPU core, on the MJX env's own
+model (same options and disable flags, so the same work) and on the arm as shipped (with
+its touch sensor, which the MJX env skips by default). The accuracy line compares, on classic MuJoCo, our tuned solver options
 with MuJoCo's defaults under the same random torques: the fingertip position gap over a
 500-step episode.
 
@@ -28,21 +29,12 @@ from mujoco import rollout
 
 import envs
 from envs import task
-from envs._mjx import mjx
-
-
-def env_with_solver(iterations: int, ls_iterations: int) -> envs.Reacher3D:
-    """The same arm with other solver iteration counts."""
-    env = envs.Reacher3D()
-    env.mj_model.opt.iterations, env.mj_model.opt.ls_iterations = iterations, ls_iterations
-    env.model = mjx.put_model(env.mj_model)
-    env._blank = mjx.make_data(env.model)
-    return env
+from env_options import describe, make_env, parse_options
 
 
 def default_options_env() -> envs.Reacher3D:
-    """The same arm with MuJoCo's default solver options."""
-    return env_with_solver(100, 50)
+    """The same arm with MuJoCo's default solver options (100 / 50 iterations, warm start on)."""
+    return make_env({"iter": "100", "ls": "50", "on": "warmstart"})
 
 
 def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int, unroll: int = 1) -> dict:
@@ -77,8 +69,8 @@ def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int, unrol
     }
 
 
-def time_classic(steps: int, batch_per_thread: int) -> dict:
-    model = envs.load_model()
+def time_classic(steps: int, batch_per_thread: int, model: mujoco.MjModel | None = None) -> dict:
+    model = envs.load_model() if model is None else model
     threads = os.cpu_count() or 1
     datas = [mujoco.MjData(model) for _ in range(threads)]
     nbatch = threads * batch_per_thread
@@ -101,11 +93,15 @@ def time_classic(steps: int, batch_per_thread: int) -> dict:
     return {"threads": threads, "nbatch": nbatch, "steps_per_s": nbatch * steps / best, "call_s_median": best}
 
 
-def accuracy_gap(episodes: int = 20, steps: int = 500) -> dict:
-    """Fingertip gap (mm) between tuned and default solver options under the same torques."""
-    tuned = envs.load_model()
+def accuracy_gap(episodes: int = 20, steps: int = 500, tuned: mujoco.MjModel | None = None) -> dict:
+    """Fingertip gap (mm) between tuned and MuJoCo's default solver options under the same torques.
+
+    "Default" is the arm with 100 iterations, 50 line-search iterations and warm start on.
+    """
+    tuned = envs.load_model() if tuned is None else tuned
     default = envs.load_model()
     default.opt.iterations, default.opt.ls_iterations = 100, 50
+    default.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
     rng = np.random.default_rng(1)
     gaps_max, gaps_mean, contact_steps = [], [], 0
     for _ in range(episodes):
@@ -142,13 +138,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-default-options", action="store_true")
     parser.add_argument("--skip-classic", action="store_true", help="MJX rows only (no classic rollout, no accuracy gap)")
+    parser.add_argument("--options", default="", metavar="KEY=VALUE,...",
+                        help="solver iterations and disable flags (benchmarks/env_options.py) for MJX and classic alike")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    opts = parse_options(args.options)
     jax.config.update("jax_default_matmul_precision", "highest")
 
     results = {"device": jax.devices()[0].device_kind, "jax": jax.__version__, "mujoco": mujoco.__version__,
                "cpu_count": os.cpu_count(), "mjx": [], "mjx_default_options": []}
-    env = envs.Reacher3D()
+    env = make_env(opts)
+    results["options"] = describe(env.mj_model)
+    print("options:", results["options"], flush=True)
     for n in args.envs:
         results["mjx"].append(time_mjx(env, n, args.steps, args.repeats))
         print("tuned", results["mjx"][-1], flush=True)
@@ -160,20 +161,28 @@ def main() -> None:
     if args.skip_classic:
         results["classic"] = {"threads": 0, "steps_per_s": float("nan")}
     else:
-        results["classic"] = time_classic(args.steps, batch_per_thread=64)
-        print("classic", results["classic"], flush=True)
-        results["accuracy"] = accuracy_gap()
+        # the MJX env's own model (its solver options and disable flags, the touch sensor off
+        # unless asked for), and the arm as classic MuJoCo users get it (the sensor on)
+        results["classic"] = time_classic(args.steps, batch_per_thread=64, model=env.mj_model)
+        print("classic, the MJX env's model", results["classic"], flush=True)
+        results["classic_as_shipped"] = time_classic(args.steps, batch_per_thread=64)
+        print("classic, the arm as shipped", results["classic_as_shipped"], flush=True)
+        results["accuracy"] = accuracy_gap(tuned=env.mj_model)
         print("accuracy", results["accuracy"], flush=True)
 
     classic = results["classic"]["steps_per_s"]
-    print(f"\nXLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    print(f"\nXLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; options: {results['options']}")
     print(f"| envs | MJX tuned steps/s | compile s | vs classic ({results['classic']['threads']} threads) | MJX default options steps/s |")
     print("|---|---|---|---|---|")
     for i, row in enumerate(results["mjx"]):
         slow = results["mjx_default_options"][i]["steps_per_s"] if results["mjx_default_options"] else float("nan")
         print(f"| {row['num_envs']:,} | {row['steps_per_s'] / 1e6:.2f}M | {row['compile_s']:.1f} | "
               f"{row['steps_per_s'] / classic:.1f}x | {slow / 1e6:.2f}M |")
-    print(f"classic MuJoCo rollout: {classic / 1e6:.2f}M steps/s on {results['classic']['threads']} threads")
+    print(f"classic MuJoCo rollout, the MJX env's model: {classic / 1e6:.2f}M steps/s on {results['classic']['threads']} threads")
+    if "classic_as_shipped" in results:
+        print(f"classic MuJoCo rollout, the arm as shipped (touch sensor on): {results['classic_as_shipped']['steps_per_s'] / 1e6:.2f}M steps/s")
+    if "accuracy" in results:
+        print("accuracy against MuJoCo's default solver options:", results["accuracy"])
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=2)

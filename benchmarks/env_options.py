@@ -1,0 +1,78 @@
+"""Option sets for the env benchmarks: solver iterations and MuJoCo disable flags, by name.
+
+An option set is a comma list of ``key=value`` (keys left out keep the model's own setting):
+
+    iter=N        solver iterations (1 removes MJX's solver while_loop, whose condition the
+                  host reads back at every trip on a GPU)
+    ls=N          line-search iterations
+    off=A+B       MuJoCo disable flags to set: sensor, warmstart, contact, limit, eulerdamp
+                  (contact and limit change the task: for a cost breakdown only)
+    on=A+B        the same flags to clear
+    unroll=N      unroll the scan over steps N times (MJX timing only)
+    reset=whole   the automatic reset as a select over all of mjx.Data (MJX timing only)
+    physics=only  mjx.step alone on the batch, no observation, reward, metrics or reset (MJX only)
+"""
+
+from __future__ import annotations
+
+import mujoco
+
+import envs
+from envs._mjx import mjx
+
+FLAGS = {
+    "sensor": mujoco.mjtDisableBit.mjDSBL_SENSOR,
+    "warmstart": mujoco.mjtDisableBit.mjDSBL_WARMSTART,
+    "contact": mujoco.mjtDisableBit.mjDSBL_CONTACT,
+    "limit": mujoco.mjtDisableBit.mjDSBL_LIMIT,
+    "eulerdamp": mujoco.mjtDisableBit.mjDSBL_EULERDAMP,
+}
+KEYS = ("iter", "ls", "off", "on", "unroll", "reset", "physics")
+
+
+def parse_options(spec: str) -> dict:
+    """``"iter=1,off=sensor+warmstart"`` -> ``{"iter": "1", "off": "sensor+warmstart"}``, checked."""
+    out = {}
+    for item in filter(None, (s.strip() for s in spec.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or key not in KEYS:
+            raise SystemExit(f"bad option {item!r}: expected key=value with key in {', '.join(KEYS)}")
+        out[key] = value
+    for key in ("off", "on"):
+        for flag in filter(None, out.get(key, "").split("+")):
+            if flag not in FLAGS:
+                raise SystemExit(f"unknown disable flag {flag!r}: choose from {', '.join(FLAGS)}")
+    return out
+
+
+def apply_options(model: mujoco.MjModel, opts: dict) -> mujoco.MjModel:
+    """Sets the solver iterations and disable flags of ``opts`` on ``model`` (in place)."""
+    model.opt.iterations = int(opts.get("iter", model.opt.iterations))
+    model.opt.ls_iterations = int(opts.get("ls", model.opt.ls_iterations))
+    for flag in filter(None, opts.get("off", "").split("+")):
+        model.opt.disableflags |= int(FLAGS[flag])
+    for flag in filter(None, opts.get("on", "").split("+")):
+        model.opt.disableflags &= ~int(FLAGS[flag])
+    return model
+
+
+def make_env(opts: dict) -> envs.Reacher3D:
+    """A Reacher3D (touch sensor off, as it ships; ``on=sensor`` turns it on) with ``opts`` applied.
+
+    With physics=only its step is mjx.step alone.
+    """
+    env = envs.Reacher3D()
+    apply_options(env.mj_model, opts)
+    env.model = mjx.put_model(env.mj_model)
+    env._blank = mjx.make_data(env.model)
+    if opts.get("physics") == "only":
+        def physics_step(state, action):
+            return state.replace(data=mjx.step(env.model, state.data.replace(ctrl=action)), reward=state.data.qpos[0])
+        env.step = physics_step
+    return env
+
+
+def describe(model: mujoco.MjModel) -> str:
+    """``iterations=2 ls_iterations=4 disabled=warmstart+sensor`` for a model."""
+    off = [name for name, bit in FLAGS.items() if model.opt.disableflags & int(bit)]
+    return f"iterations={model.opt.iterations} ls_iterations={model.opt.ls_iterations} disabled={'+'.join(off) or 'none'}"
