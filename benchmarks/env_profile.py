@@ -23,19 +23,9 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 
 from env_options import make_env, parse_options
-
-
-def rollout_fn(env, num_envs: int, steps: int):
-    def rollout(state, key):
-        def body(state, t):
-            action = jax.random.uniform(jax.random.fold_in(key, t), (num_envs, 3), minval=-1.0, maxval=1.0)
-            state = jax.vmap(env.step)(state, action)
-            return state, state.reward[0]
-        return jax.lax.scan(body, state, jnp.arange(steps))
-    return rollout
+from env_throughput import rollout_fn
 
 
 def summarise(trace_dir: Path, steps: int, wall_s: float, top: int) -> dict:
@@ -94,14 +84,14 @@ def main() -> None:
     results = []
     for i, spec in enumerate(args.variant or [""]):
         env = make_env(parse_options(spec))
-        fn = jax.jit(rollout_fn(env, args.envs, args.steps), donate_argnums=0)
         state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), args.envs))
         key = jax.random.PRNGKey(1)
-        hlo = fn.lower(state, key).compile().as_text()
+        fn = jax.jit(rollout_fn(env, args.envs, args.steps), donate_argnums=0).lower(state, key).compile()
+        hlo = fn.as_text()
         folder = out / f"variant{i}"
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "hlo.txt").write_text(hlo)
-        for _ in range(2):  # compile and warm up
+        for _ in range(2):  # warm up
             state, _ = jax.block_until_ready(fn(state, key))
         with jax.profiler.trace(str(folder / "trace")):
             start = time.perf_counter()

@@ -7,9 +7,9 @@ calls after a warm-up call; compile time is reported apart. The same is measured
 arm with MuJoCo's default solver options (100 iterations, 50 line-search iterations). The
 classic figures are ``mujoco.rollout`` with one thread per CPU core, on the MJX env's own
 model (same options and disable flags, so the same work) and on the arm as shipped (with
-its touch sensor, which the MJX env skips by default). The accuracy line compares, on classic MuJoCo, our tuned solver options
-with MuJoCo's defaults under the same random torques: the fingertip position gap over a
-500-step episode.
+its touch sensor, which the MJX env skips by default). The accuracy line compares, on
+classic MuJoCo, our tuned solver options with MuJoCo's defaults under the same random
+torques: the fingertip position gap over a 500-step episode.
 
     python benchmarks/env_throughput.py --envs 256 4096 65536 --json results.json
 """
@@ -37,17 +37,21 @@ def default_options_env() -> envs.Reacher3D:
     return make_env({"iter": "100", "ls": "50", "on": "warmstart"})
 
 
-def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int, unroll: int = 1) -> dict:
-    def rollout_fn(state, key):
+def rollout_fn(env: envs.Reacher3D, num_envs: int, steps: int, unroll: int = 1):
+    """``(state, key) -> (state, rewards)``: ``steps`` vmapped env steps under random actions in one scan."""
+    def rollout(state, key):
         def body(state, t):
             action = jax.random.uniform(jax.random.fold_in(key, t), (num_envs, 3), minval=-1.0, maxval=1.0)
             state = jax.vmap(env.step)(state, action)
             return state, state.reward[0]
         return jax.lax.scan(body, state, jnp.arange(steps), unroll=unroll)
+    return rollout
 
+
+def time_mjx(env: envs.Reacher3D, num_envs: int, steps: int, repeats: int, unroll: int = 1) -> dict:
     keys = jax.random.split(jax.random.PRNGKey(0), num_envs)
     state = jax.jit(jax.vmap(env.reset))(keys)
-    jitted = jax.jit(rollout_fn, donate_argnums=0)
+    jitted = jax.jit(rollout_fn(env, num_envs, steps, unroll), donate_argnums=0)
     start = time.perf_counter()
     compiled = jitted.lower(state, jax.random.PRNGKey(1)).compile()
     compile_s = time.perf_counter() - start

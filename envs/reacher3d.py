@@ -9,9 +9,9 @@ zero torque, the step is counted in ``EpisodeMetrics.bad_action_steps``, and fin
 are clipped into [-1, 1]. A wrongly shaped action is a trace-time ``ValueError``.
 
 Sensors: the arm's touch sensor is part of the model (classic MuJoCo computes it), but no
-observation, reward or metric reads it, and in MJX it is the dearest part of the step (the
-contact forces and their rays), so ``Reacher3D`` skips sensor evaluation unless built with
-``sensors=True``; ``data.sensordata`` then stays zero.
+observation, reward or metric reads it, and in MJX it costs the contact forces and their
+rays at every step (about half of the step on a CPU, 1-2% on a GPU), so ``Reacher3D`` skips
+sensor evaluation unless built with ``sensors=True``; ``data.sensordata`` then stays zero.
 """
 
 from __future__ import annotations

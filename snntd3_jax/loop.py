@@ -92,9 +92,12 @@ def _progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
     )
 
 
-def training_programs(trainer, key: jax.Array, hp) -> dict[str, tuple]:
-    """What a run compiles: ``{name: (fn, example args, donate first arg)}`` for init, chunk, evaluate."""
-    state_shape = jax.eval_shape(trainer.init, key, hp)
+def training_programs(trainer, key: jax.Array, hp, state_shape=None) -> dict[str, tuple]:
+    """What a run compiles: ``{name: (fn, example args, donate first arg)}`` for init, chunk, evaluate.
+
+    ``state_shape`` (a TrainState or its shapes) saves tracing ``init`` where one is at hand.
+    """
+    state_shape = jax.eval_shape(trainer.init, key, hp) if state_shape is None else state_shape
     return {
         "init": (trainer.init, (key, hp), False),
         "chunk": (trainer.chunk, (state_shape, hp), True),
@@ -181,7 +184,7 @@ def run_training(
         if multi:
             chunk_fn, seconds = sharding.compile_sharded_chunk(trainer, state, hp, shardings)
             compile_s += seconds
-            compiled, seconds = _compile_all({"evaluate": training_programs(trainer, key, hp)["evaluate"]})
+            compiled, seconds = _compile_all({"evaluate": training_programs(trainer, key, hp, state)["evaluate"]})
             eval_fn = compiled["evaluate"]
             compile_s += seconds
         meta["compile_s"] = meta.get("compile_s", 0.0) + compile_s

@@ -23,11 +23,11 @@
   keeps the constraint rows few, which is what makes MJX fast here; the collision flags of
   the task are computed from the same capsule geometry (envs/task.py).
 
-  Solver: Newton, one iteration with 4 line-search iterations, no warm start. From the
-  unconstrained acceleration one Newton step finds the active contacts and limits of this
-  small problem; warm-starting from the last step's acceleration made two iterations less
-  accurate, not more (measured, benchmarks/RESULTS.md section 1). One
-  iteration also removes the solver's while loop from MJX's step. Against MuJoCo's defaults
+  Solver: Newton, one iteration with 4 line-search iterations, no warm start. On this small
+  problem one Newton step from the unconstrained acceleration lands close to the converged
+  solution; warm-starting from the last step's acceleration made two iterations less
+  accurate, not more (measured, benchmarks/RESULTS.md section 1). One iteration also
+  removes the solver's while loop from MJX's step. Against MuJoCo's defaults
   (100 iterations, 50 line-search iterations, warm start) under random torques the fingertip
   stays within 0.16 mm on average (tests/test_solver_options.py; benchmarks/RESULTS.md).
 -->
