@@ -17,7 +17,18 @@ from pathlib import Path
 
 from snntd3_jax.config import TrainConfig
 
-CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract")}
+CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": ("unroll", "scan"),
+           "time_loop": ("unroll", "scan")}
+
+
+def _bool(text: str) -> bool:
+    """'true'/'false' (also 1/0, yes/no) for the config's on/off fields."""
+    value = text.strip().lower()
+    if value in ("true", "1", "yes", "on"):
+        return True
+    if value in ("false", "0", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -26,13 +37,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     docs = TrainConfig.field_docs()
     for field in dataclasses.fields(TrainConfig):
-        kind = {"int": int, "float": float, "str": str}[field.type if isinstance(field.type, str) else field.type.__name__]
+        kind = {"int": int, "float": float, "str": str, "bool": _bool}[field.type if isinstance(field.type, str) else field.type.__name__]
         parser.add_argument(
             "--" + field.name.replace("_", "-"),
             type=kind,
             default=None,
             choices=CHOICES.get(field.name),
-            metavar=None if field.name in CHOICES else field.name.upper(),
+            metavar=None if field.name in CHOICES else ("BOOL" if kind is _bool else field.name.upper()),
             help=f"{docs.get(field.name, '')} (default: {field.default})",
         )
     parser.add_argument("--out", type=Path, default=None, help="run directory (default: runs/<actor>_seed<seed>)")

@@ -14,6 +14,20 @@ transitions, and 8 gradient updates per iteration of 256 envs (each transition i
 sampled about 32 times), so that the learner keeps up with 256 envs' worth of data. These two
 were chosen, not tuned: benchmarks/RESULTS.md section 2 has the runs made with them and what
 else was tried.
+
+Options from the recipe of massively parallel TD3, FastTD3 (Seo, Sferrazza, Geng, Nauman,
+Yin, Abbeel, arXiv 2505.22642, 2025; values from its reference code's hyperparameters): many
+envs (1,024 to 4,096) with large batches (32,768) and few gradient updates per env step (2),
+n-step returns (3 on several tasks, 1 by default), per-env exploration noise stds drawn from
+[0.001, 0.4] and redrawn when an episode ends, a wider critic (1024 -> 512 -> 256 units, 3
+layers), observation normalisation, a distributional (C51-style) critic. The options below
+switch each piece on; their defaults keep this project's earlier behaviour bit for bit
+(``critic_layer_norm`` is ours: FastTD3 names layer norm as a variant for some tasks). The
+distributional critic is not implemented.
+
+Compile-time options (``delay_loop``, ``time_loop``) change how the program is traced, not
+what it computes: ``"scan"`` traces one copy of the loop body instead of one per iteration
+(tests/test_compile_options.py checks that both give the same numbers).
 """
 
 from __future__ import annotations
@@ -37,6 +51,7 @@ HYPERPARAMETERS = (
     "surrogate_beta",
     "leak",
 )
+LOOP_MODES = ("unroll", "scan")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,6 +124,23 @@ class TrainConfig:
     """Precision of the actor's and critics' matmuls alone (the physics keeps matmul_precision):
     'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores."""
 
+    delay_loop: str = "unroll"
+    """The policy_delay critic updates of one actor-update block: 'unroll' (a traced copy each) or 'scan'."""
+    time_loop: str = "unroll"
+    """The SNN's T-timestep loop: 'unroll' (a traced copy per timestep) or 'scan' (one body)."""
+    n_step: int = 1
+    """Steps of the n-step return (1: one-step TD3); the sum stops at an episode's end."""
+    exploration_noise_min: float = 0.0
+    """Lower end of the per-env exploration stds (used when exploration_noise_max > 0)."""
+    exploration_noise_max: float = 0.0
+    """> 0: each env draws its noise std from [min, max], redrawn when its episode ends (0: one std)."""
+    critic_widths: str = ""
+    """Hidden widths of each critic, e.g. '1024,512,256' ('': two layers of `hidden`)."""
+    critic_layer_norm: bool = False
+    """Layer norm after each hidden layer of the critics, before the ReLU."""
+    obs_normalization: bool = False
+    """Normalise observations by a running mean and variance of those collected (actor and critics)."""
+
     def __post_init__(self):
         errors = []
         positive = ("num_envs", "total_steps", "timesteps", "hidden", "policy_delay", "updates_per_iter",
@@ -135,6 +167,27 @@ class TrainConfig:
             errors.append(f"matmul_precision {self.matmul_precision!r} is not a JAX precision")
         if self.network_precision not in ("highest", "high", "default"):
             errors.append(f"network_precision must be 'highest', 'high' or 'default', got {self.network_precision!r}")
+        for name in ("delay_loop", "time_loop"):
+            if getattr(self, name) not in LOOP_MODES:
+                errors.append(f"{name} must be 'unroll' or 'scan', got {getattr(self, name)!r}")
+        if self.n_step < 1:
+            errors.append(f"n_step must be >= 1, got {self.n_step}")
+        elif self.n_step > 1 and self.num_envs >= 1 and self.n_step * self.num_envs > self.buffer_capacity:
+            errors.append(f"n_step ({self.n_step}) iterations of {self.num_envs} envs do not fit the buffer")
+        if self.exploration_noise_max < 0 or self.exploration_noise_min < 0:
+            errors.append("exploration_noise_min and exploration_noise_max must be >= 0")
+        elif self.exploration_noise_max > 0 and self.exploration_noise_min > self.exploration_noise_max:
+            errors.append(f"exploration_noise_min ({self.exploration_noise_min}) exceeds exploration_noise_max ({self.exploration_noise_max})")
+        try:
+            widths = self.critic_hidden_sizes
+        except ValueError:
+            errors.append(f"critic_widths must be a comma list of positive integers, got {self.critic_widths!r}")
+        else:
+            if not widths or min(widths) < 1:
+                errors.append(f"critic_widths must be a comma list of positive integers, got {self.critic_widths!r}")
+        for name in ("critic_layer_norm", "obs_normalization"):
+            if not isinstance(getattr(self, name), bool):
+                errors.append(f"{name} must be true or false, got {getattr(self, name)!r}")
         if errors:
             raise ValueError("; ".join(errors))
 
@@ -143,6 +196,18 @@ class TrainConfig:
     def buffer_capacity(self) -> int:
         """Replay capacity rounded up to whole iterations."""
         return -(-self.buffer_size // self.num_envs) * self.num_envs
+
+    @property
+    def critic_hidden_sizes(self) -> tuple[int, ...]:
+        """Hidden widths of each critic (``critic_widths``, or two layers of ``hidden``)."""
+        if not self.critic_widths.strip():
+            return (self.hidden, self.hidden)
+        return tuple(int(w) for w in self.critic_widths.split(","))
+
+    @property
+    def exploration_range(self) -> bool:
+        """Per-env exploration stds drawn from [exploration_noise_min, exploration_noise_max]."""
+        return self.exploration_noise_max > 0
 
     @property
     def warmup_iters(self) -> int:

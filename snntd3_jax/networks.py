@@ -22,7 +22,15 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from snntd3_jax import normalization
 from snntd3_jax.spiking import NeuronParams, integrate_and_fire, two_neuron_encode
+
+
+def _normalized_input(module: nn.Module, obs: jax.Array) -> jax.Array:
+    """``obs`` through the running statistics of the module's ``obs_norm`` collection."""
+    initial = normalization.init_stats(obs.shape[-1])
+    stats = {name: module.variable(normalization.COLLECTION, name, lambda v=value: v).value for name, value in initial.items()}
+    return normalization.normalize(stats, obs)
 
 
 class SpikingActor(nn.Module):
@@ -33,15 +41,18 @@ class SpikingActor(nn.Module):
     action_size: int = 3
     reset: str = "zero"
     precision: str | None = None  # of the matmuls; None: JAX's default (see TrainConfig.network_precision)
+    time_loop: str = "unroll"  # 'unroll': a traced copy per timestep (XLA fuses them); 'scan': one body
+    obs_norm: bool = False  # normalise obs by the running statistics in the 'obs_norm' collection
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams, return_spikes: bool = False):
         dense = functools.partial(nn.Dense, precision=self.precision)
-        x = two_neuron_encode(obs)
+        unroll = self.time_loop == "unroll"
+        x = two_neuron_encode(_normalized_input(self, obs) if self.obs_norm else obs)
         current1 = dense(self.hidden, name="fc1")(x)
         current1 = jnp.broadcast_to(current1, (self.timesteps,) + current1.shape)
-        spikes1 = integrate_and_fire(current1, neuron, self.reset)  # (T, ..., hidden)
-        spikes2 = integrate_and_fire(dense(self.hidden, name="fc2")(spikes1), neuron, self.reset)
+        spikes1 = integrate_and_fire(current1, neuron, self.reset, unroll)  # (T, ..., hidden)
+        spikes2 = integrate_and_fire(dense(self.hidden, name="fc2")(spikes1), neuron, self.reset, unroll)
         output_current = dense(self.action_size, name="fc3")(spikes2)  # (T, ..., 3)
         membrane = jnp.sum(output_current, axis=0)  # integrators: no decay, no reset
         action = jnp.tanh(membrane / self.timesteps)
@@ -56,11 +67,12 @@ class MLPActor(nn.Module):
     hidden: int = 256
     action_size: int = 3
     precision: str | None = None
+    obs_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams | None = None, return_spikes: bool = False):
         dense = functools.partial(nn.Dense, precision=self.precision)
-        x = two_neuron_encode(obs)
+        x = two_neuron_encode(_normalized_input(self, obs) if self.obs_norm else obs)
         x = nn.relu(dense(self.hidden, name="fc1")(x))
         hidden2 = nn.relu(dense(self.hidden, name="fc2")(x))
         action = jnp.tanh(dense(self.action_size, name="fc3")(hidden2))
@@ -70,17 +82,26 @@ class MLPActor(nn.Module):
 
 
 class Critic(nn.Module):
-    """One Q network over the 36 encoded state values and the 3 actions (39 inputs)."""
+    """One Q network over the 36 encoded state values and the 3 actions (39 inputs).
+
+    Hidden layers of ``widths`` units (empty: two of ``hidden``), each optionally followed
+    by layer norm before its ReLU.
+    """
 
     hidden: int = 256
     precision: str | None = None
+    widths: tuple[int, ...] = ()
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         dense = functools.partial(nn.Dense, precision=self.precision)
         x = jnp.concatenate([two_neuron_encode(obs), action], axis=-1)
-        x = nn.relu(dense(self.hidden)(x))
-        x = nn.relu(dense(self.hidden)(x))
+        for width in self.widths or (self.hidden, self.hidden):
+            x = dense(width)(x)
+            if self.layer_norm:
+                x = nn.LayerNorm()(x)
+            x = nn.relu(x)
         return dense(1)(x)[..., 0]
 
 
@@ -89,18 +110,24 @@ class TwinCritic(nn.Module):
 
     hidden: int = 256
     precision: str | None = None
+    widths: tuple[int, ...] = ()
+    layer_norm: bool = False
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array):
-        q1 = Critic(self.hidden, self.precision, name="q1")(obs, action)
-        return q1, Critic(self.hidden, self.precision, name="q2")(obs, action)
+        make = lambda name: Critic(self.hidden, self.precision, self.widths, self.layer_norm, name=name)  # noqa: E731
+        return make("q1")(obs, action), make("q2")(obs, action)
 
 
 def make_actor(kind: str, hidden: int = 256, timesteps: int = 5, reset: str = "zero",
-               precision: str | None = None) -> nn.Module:
-    """The actor named by ``kind``: ``"snn"`` (spiking) or ``"mlp"`` (baseline)."""
+               precision: str | None = None, time_loop: str = "unroll", obs_norm: bool = False) -> nn.Module:
+    """The actor named by ``kind``: ``"snn"`` (spiking) or ``"mlp"`` (baseline).
+
+    ``obs_norm`` gives it an ``obs_norm`` variable collection (snntd3_jax.normalization).
+    """
     if kind == "snn":
-        return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset, precision=precision)
+        return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset, precision=precision,
+                            time_loop=time_loop, obs_norm=obs_norm)
     if kind == "mlp":
-        return MLPActor(hidden=hidden, precision=precision)
+        return MLPActor(hidden=hidden, precision=precision, obs_norm=obs_norm)
     raise ValueError(f"actor must be 'snn' or 'mlp', got {kind!r}")

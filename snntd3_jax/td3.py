@@ -4,6 +4,11 @@ Twin critics with clipped double-Q targets, target-policy smoothing, delayed act
 target updates, Polyak averaging. Every scalar hyperparameter arrives as a traced array in
 ``HyperParams``; the optimisers are built from them inside the traced update, so a scan can
 ``vmap`` over learning rates too.
+
+Options: n-step returns (``n_step`` > 1: the replayed reward is the discounted sum over up to
+n steps of one episode and the bootstrap discount gamma^m, see ``buffer_sample_nstep``);
+observation normalisation (the actor carries the statistics, the critics get the same
+normalised observations); ``delay_loop="scan"`` traces the critic updates of a block once.
 """
 
 from __future__ import annotations
@@ -14,7 +19,8 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_sample
+from snntd3_jax import normalization
+from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_sample, buffer_sample_nstep
 from snntd3_jax.config import HyperParams
 from snntd3_jax.spiking import NeuronParams
 
@@ -50,11 +56,17 @@ def _adam(learning_rate):
 class TD3:
     """TD3 around an actor and a twin critic (flax modules); all methods are pure."""
 
-    def __init__(self, actor: nn.Module, critic: nn.Module, policy_delay: int, batch_size: int):
+    def __init__(self, actor: nn.Module, critic: nn.Module, policy_delay: int, batch_size: int,
+                 delay_loop: str = "unroll", n_step: int = 1, num_envs: int = 1):
         self.actor = actor
         self.critic = critic
         self.policy_delay = int(policy_delay)
         self.batch_size = int(batch_size)
+        if delay_loop not in ("unroll", "scan"):
+            raise ValueError(f"delay_loop must be 'unroll' or 'scan', got {delay_loop!r}")
+        self.delay_loop = delay_loop
+        self.n_step = int(n_step)
+        self.num_envs = int(num_envs)  # rows the buffer gets per iteration (n-step sampling reads its layout)
         # Set by the host loop on a multi-device mesh: each replayed batch is split over the
         # devices, so each computes the gradient of its share and XLA sums them (all-reduce).
         self.batch_sharding = None
@@ -78,19 +90,42 @@ class TD3:
         """The deterministic policy: actions (..., 3) in [-1, 1]."""
         return self.actor.apply(actor_params, obs, neuron_params(hp))
 
-    def td_target(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams) -> jax.Array:
-        """Clipped double-Q target r + gamma (1 - terminal) min(Q1', Q2') at a smoothed target action."""
+    def critic_obs(self, state: LearnerState, obs: jax.Array) -> jax.Array:
+        """What the critics see: ``obs``, normalised by the actor's statistics where it has them."""
+        if normalization.has_stats(state.actor_params):
+            return normalization.normalize(state.actor_params[normalization.COLLECTION], obs)
+        return obs
+
+    def sample(self, buffer: ReplayBuffer, key: jax.Array, hp: HyperParams):
+        """A replayed batch and its bootstrap discount (None: ``hp.gamma``, the one-step case)."""
+        if self.n_step == 1:
+            batch, discount = buffer_sample(buffer, key, self.batch_size), None
+        else:
+            batch, discount = buffer_sample_nstep(buffer, key, self.batch_size, self.n_step, self.num_envs, hp.gamma)
+        if self.batch_sharding is not None:
+            batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
+        return batch, discount
+
+    def td_target(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams,
+                  discount: jax.Array | None = None) -> jax.Array:
+        """Clipped double-Q target r + discount (1 - terminal) min(Q1', Q2') at a smoothed target action.
+
+        ``discount`` is gamma (None) or, for n-step batches, gamma^m per row.
+        """
         next_action = self.actor.apply(state.target_actor_params, batch.next_obs, neuron_params(hp))
         noise = jnp.clip(hp.policy_noise * jax.random.normal(key, next_action.shape), -hp.noise_clip, hp.noise_clip)
         next_action = jnp.clip(next_action + noise, -1.0, 1.0)
-        q1, q2 = self.critic.apply(state.target_critic_params, batch.next_obs, next_action)
-        return batch.reward + hp.gamma * (1.0 - batch.terminal) * jnp.minimum(q1, q2)
+        q1, q2 = self.critic.apply(state.target_critic_params, self.critic_obs(state, batch.next_obs), next_action)
+        discount = hp.gamma if discount is None else discount
+        return batch.reward + discount * (1.0 - batch.terminal) * jnp.minimum(q1, q2)
 
-    def critic_update(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams):
-        target = jax.lax.stop_gradient(self.td_target(state, batch, key, hp))
+    def critic_update(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams,
+                      discount: jax.Array | None = None):
+        target = jax.lax.stop_gradient(self.td_target(state, batch, key, hp, discount))
+        obs = self.critic_obs(state, batch.obs)
 
         def loss_fn(params):
-            q1, q2 = self.critic.apply(params, batch.obs, batch.action)
+            q1, q2 = self.critic.apply(params, obs, batch.action)
             return jnp.mean((q1 - target) ** 2) + jnp.mean((q2 - target) ** 2), jnp.mean(q1)
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
@@ -105,12 +140,16 @@ class TD3:
     def actor_update(self, state: LearnerState, batch: Transition, hp: HyperParams):
         """Deterministic policy gradient on Q1, then Polyak averaging of both targets."""
 
+        obs = self.critic_obs(state, batch.obs)
+
         def loss_fn(params):
             action = self.actor.apply(params, batch.obs, neuron_params(hp))
-            q1, _ = self.critic.apply(state.critic_params, batch.obs, action)
+            q1, _ = self.critic.apply(state.critic_params, obs, action)
             return -jnp.mean(q1)
 
         loss, grads = jax.value_and_grad(loss_fn)(state.actor_params)
+        if normalization.has_stats(grads):  # the statistics are not learned: zero gradient, zero Adam step
+            grads = normalization.set_stats(grads, jax.tree.map(jnp.zeros_like, grads[normalization.COLLECTION]))
         updates, opt_state = _adam(hp.actor_lr).update(grads, state.actor_opt_state, state.actor_params)
         actor_params = optax.apply_updates(state.actor_params, updates)
         polyak = lambda online, target: hp.tau * online + (1.0 - hp.tau) * target  # noqa: E731
@@ -126,18 +165,29 @@ class TD3:
         """``num_updates`` critic updates, with an actor and target update after every ``policy_delay``."""
         blocks = num_updates // self.policy_delay
 
+        delay = self.policy_delay
+
         def block(state, key):
-            keys = jax.random.split(key, 2 * self.policy_delay)
-            losses, q_means = [], []
-            for i in range(self.policy_delay):
-                batch = buffer_sample(buffer, keys[2 * i], self.batch_size)
-                if self.batch_sharding is not None:
-                    batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
-                state, loss, q_mean = self.critic_update(state, batch, keys[2 * i + 1], hp)
-                losses.append(loss)
-                q_means.append(q_mean)
+            keys = jax.random.split(key, 2 * delay)
+            if self.delay_loop == "unroll":  # one traced copy per critic update
+                losses, q_means = [], []
+                for i in range(delay):
+                    batch, discount = self.sample(buffer, keys[2 * i], hp)
+                    state, loss, q_mean = self.critic_update(state, batch, keys[2 * i + 1], hp, discount)
+                    losses.append(loss)
+                    q_means.append(q_mean)
+                losses, q_means = jnp.stack(losses), jnp.stack(q_means)
+            else:  # one traced copy in a scan, on the same keys
+
+                def critic_step(state, pair):
+                    batch, discount = self.sample(buffer, pair[0], hp)
+                    state, loss, q_mean = self.critic_update(state, batch, pair[1], hp, discount)
+                    return state, (loss, q_mean)
+
+                state, (losses, q_means) = jax.lax.scan(critic_step, state, keys.reshape((delay, 2) + keys.shape[1:]))
+                batch, _ = self.sample(buffer, keys[2 * (delay - 1)], hp)  # the last critic batch, drawn again
             state, actor_loss = self.actor_update(state, batch, hp)
-            info = UpdateInfo(critic_loss=jnp.mean(jnp.stack(losses)), actor_loss=actor_loss, q_mean=jnp.mean(jnp.stack(q_means)))
+            info = UpdateInfo(critic_loss=jnp.mean(losses), actor_loss=actor_loss, q_mean=jnp.mean(q_means))
             return state, info
 
         state, infos = jax.lax.scan(block, state, jax.random.split(key, blocks))

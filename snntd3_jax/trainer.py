@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import EnvState, Reacher3D
+from snntd3_jax import normalization
 from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_add, buffer_init
 from snntd3_jax.config import HyperParams, TrainConfig
 from snntd3_jax.evaluation import EvalMetrics, evaluate_mjx
@@ -37,6 +38,7 @@ class TrainState:
     key: jax.Array
     iteration: jax.Array  # () int32, iterations done (warm-up included)
     env_steps: jax.Array  # () int32, env steps summed over envs, warm-up included
+    exploration_std: jax.Array | None = None  # (num_envs,) per-env noise stds (TrainConfig.exploration_noise_max > 0)
 
 
 @struct.dataclass
@@ -67,8 +69,11 @@ class Trainer:
         self.config = config
         self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius)
         precision = config.network_precision
-        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision)
-        self.td3 = TD3(actor, TwinCritic(config.hidden, precision), config.policy_delay, config.batch_size)
+        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision,
+                           time_loop=config.time_loop, obs_norm=config.obs_normalization)
+        critic = TwinCritic(config.hidden, precision, widths=config.critic_hidden_sizes, layer_norm=config.critic_layer_norm)
+        self.td3 = TD3(actor, critic, config.policy_delay, config.batch_size, delay_loop=config.delay_loop,
+                       n_step=config.n_step, num_envs=config.num_envs)
 
     # -- state -------------------------------------------------------------------------
     def init(self, key: jax.Array, hp: HyperParams) -> TrainState:
@@ -82,24 +87,36 @@ class Trainer:
         # buffer sees every phase of an episode from the start.
         phase = jax.random.randint(k_phase, (cfg.num_envs,), 0, self.env.episode_length, jnp.int32)
         env_state = env_state.replace(steps=phase)
-        buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size)
+        buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size, episode_ends=cfg.n_step > 1)
         zero = jnp.zeros((), jnp.int32)
-        return TrainState(learner=learner, env_state=env_state, buffer=buffer, key=key, iteration=zero, env_steps=zero)
+        std = self._draw_stds(jax.random.fold_in(k_phase, 1)) if cfg.exploration_range else None
+        return TrainState(learner=learner, env_state=env_state, buffer=buffer, key=key, iteration=zero, env_steps=zero,
+                          exploration_std=std)
+
+    def _draw_stds(self, key: jax.Array) -> jax.Array:
+        """(num_envs,) exploration stds, uniform in [exploration_noise_min, exploration_noise_max]."""
+        cfg = self.config
+        return jax.random.uniform(key, (cfg.num_envs,), jnp.float32, cfg.exploration_noise_min, cfg.exploration_noise_max)
 
     # -- acting ------------------------------------------------------------------------
     def _collect(self, state: TrainState, hp: HyperParams):
         """One env step in every env; the transitions go into the buffer.
 
         During the warm-up the actions are uniformly random, afterwards the actor's plus
-        Gaussian exploration noise. Both are computed and one is selected, so that warm-up
-        and learning are one compiled program.
+        Gaussian exploration noise (of std ``exploration_noise``, or each env's own std with
+        ``exploration_noise_max`` > 0, redrawn when its episode ends). Both are computed and
+        one is selected, so that warm-up and learning are one compiled program. With
+        observation normalisation the statistics first take in this step's observations.
         """
         cfg = self.config
         key, k_random, k_noise = jax.random.split(state.key, 3)
         obs = state.env_state.obs
         shape = (cfg.num_envs, self.env.action_size)
+        if cfg.obs_normalization:
+            state = state.replace(learner=_with_obs_stats(state.learner, obs))
+        std = hp.exploration_noise if state.exploration_std is None else state.exploration_std[:, None]
         policy_action = self.td3.act(state.learner.actor_params, obs, hp)
-        policy_action = jnp.clip(policy_action + hp.exploration_noise * jax.random.normal(k_noise, shape), -1.0, 1.0)
+        policy_action = jnp.clip(policy_action + std * jax.random.normal(k_noise, shape), -1.0, 1.0)
         random_action = jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0)
         action = jnp.where(state.env_steps < cfg.warmup_iters * cfg.num_envs, random_action, policy_action)
         env_state = jax.vmap(self.env.step)(state.env_state, action)
@@ -109,7 +126,11 @@ class Trainer:
             reward=env_state.reward,
             next_obs=env_state.final_obs,
             terminal=env_state.done.astype(jnp.float32),
+            episode_end=env_state.episode_done.astype(jnp.float32) if cfg.n_step > 1 else None,
         )
+        if state.exploration_std is not None:
+            fresh = self._draw_stds(jax.random.fold_in(k_noise, 1))
+            state = state.replace(exploration_std=jnp.where(env_state.episode_done, fresh, state.exploration_std))
         state = state.replace(
             env_state=env_state,
             buffer=buffer_add(state.buffer, transition),
@@ -168,6 +189,15 @@ class Trainer:
         """The whole run: init and ``total_chunks`` chunks. Returns (state, metrics per chunk)."""
         state = self.init(key, hp)
         return jax.lax.scan(lambda s, _: self.chunk(s, hp), state, None, length=self.config.total_chunks)
+
+
+def _with_obs_stats(learner: LearnerState, obs: jax.Array) -> LearnerState:
+    """The learner with its actor's (and target actor's) observation statistics updated by ``obs``."""
+    stats = normalization.update_stats(learner.actor_params[normalization.COLLECTION], obs)
+    return learner.replace(
+        actor_params=normalization.set_stats(learner.actor_params, stats),
+        target_actor_params=normalization.set_stats(learner.target_actor_params, stats),
+    )
 
 
 def _episode_sums(env_state: EnvState) -> dict[str, jax.Array]:
