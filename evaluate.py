@@ -30,15 +30,60 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--success-radius", type=float, default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
-    p.add_argument("--imu-format", choices=("auto", "myo", "si", "broad"), default="auto", help="format of --imu PATH")
+    p.add_argument("--imu-format", choices=("auto", "myo", "si", "myo-capture", "broad"), default="auto",
+                   help="format of --imu PATH (default: auto; myo-capture: Myo Data Capture's gyro-/accelerometer-/orientation-*.csv set)")
+    p.add_argument("--calibration", type=_calibration, default="auto", metavar="{auto|rest|start:SECONDS|none}",
+                   help="IMU mode: reference pose and gyroscope bias from the first rest, else the stillest window (auto, default); "
+                        "the first rest or an error (rest); the first SECONDS; or the first sample and no bias (none)")
+    p.add_argument("--orientation", choices=("kalman", "complementary", "vqf", "device"), default="kalman",
+                   help="IMU mode: orientation by the Kalman (default) or complementary filter, the vqf package, or the recording's own quaternion (device)")
+    p.add_argument("--imu-time-unit", choices=("auto", "s", "ms", "us", "ns"), default="auto", help="IMU CSV timestamps (default: detected)")
+    p.add_argument("--imu-gyro-unit", choices=("auto", "rad/s", "deg/s", "raw"), default="auto",
+                   help="IMU CSV gyroscope; raw: Myo integers, 1/16 deg/s (default: detected)")
+    p.add_argument("--imu-acc-unit", choices=("auto", "m/s2", "g", "raw"), default="auto",
+                   help="IMU CSV accelerometer; raw: Myo integers, 1/2048 g (default: detected)")
+    p.add_argument("--quat-order", choices=("auto", "wxyz", "xyzw"), default="auto",
+                   help="IMU CSV quaternion order where the column names do not say (default: detected from gravity)")
+    p.add_argument("--imu-columns", default=None, metavar="ROLES",
+                   help="IMU CSV columns by role, for header-less or unusual files, e.g. t,qw,qx,qy,qz,ax,ay,az,gx,gy,gz (- skips one)")
     p.add_argument("--radius", type=float, default=None, help="IMU mode: distance of the target from the shoulder, m (default: mid-shell, 0.135)")
     p.add_argument("--plot", type=Path, default=None, help="IMU mode: plot of target, fingertip and error over time")
     p.add_argument("--video", type=Path, default=None, help="IMU mode: offscreen video of the replay")
     return p
 
 
+def _calibration(text: str) -> str:
+    from snntd3_jax.imu.calibration import parse_calibration
+
+    try:
+        parse_calibration(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
+def _check_imu_options(args) -> str | None:
+    """The problem with the IMU options, one line, or None."""
+    if args.imu_columns:
+        from snntd3_jax.imu.io import parse_columns
+
+        try:
+            parse_columns(args.imu_columns)
+        except ValueError as err:
+            return f"--imu-columns: {err}"
+    if args.orientation == "vqf":
+        import importlib.util
+
+        if importlib.util.find_spec("vqf") is None:
+            return "--orientation vqf needs the optional package vqf: pip install vqf (or pip install -e '.[reference]')"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.imu is not None and (problem := _check_imu_options(args)):
+        print(f"evaluate.py: error: {problem}", file=sys.stderr)
+        return 2
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; must precede `import mujoco`
     if args.episodes < 1:

@@ -128,3 +128,65 @@ def test_evaluate_imu_replay_cli(trained_run, tmp_path):
     bad.write_text("index,timestamp,orientation_x\n1,abc,0.5\n")
     broken = run_cli("evaluate.py", "--checkpoint", str(run_dir), "--imu", str(bad))
     assert broken.returncode == 2 and "bad.csv" in broken.stderr and broken.stderr.strip().count("\n") == 0
+
+
+RELEASED = ROOT / "checkpoints" / "reacher3d_snn"
+IMU_DATA = ROOT / "tests" / "data"
+
+
+def test_evaluate_imu_replays_myo_exports_without_a_rest(tmp_path):
+    out = tmp_path / "myo.json"
+    result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(IMU_DATA / "myo_spec_2s.csv"),
+                     "--json", str(out))
+    assert result.returncode == 0, result.stderr
+    assert "units: time us (detected" in result.stdout and "calibration: stillest window" in result.stdout
+    figures = json.loads(out.read_text())
+    assert figures["calibration"]["mode"] == "auto:stillest" and figures["trials"] >= 1
+    assert figures["orientation"] == "kalman" and figures["units"].startswith("units:")
+    device = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(IMU_DATA / "myo_capture"),
+                     "--orientation", "device", "--calibration", "start:0.3", "--json", str(out))
+    assert device.returncode == 0, device.stderr
+    figures = json.loads(out.read_text())
+    assert figures["orientation"] == "device" and figures["calibration"]["window_s"][0] == 0.0
+
+
+def _bad_inputs(tmp_path):
+    junk = tmp_path / "junk.csv"
+    junk.write_bytes(bytes(range(256)) * 8)
+    short = tmp_path / "short.csv"
+    short.write_text("\n".join((IMU_DATA / "myo_spec_2s.csv").read_text().splitlines()[:3]) + "\n")
+    return {
+        "binary": ([str(junk)], "junk.csv"),
+        "directory": ([str(tmp_path)], str(tmp_path)),
+        "three lines": ([str(short)], "short.csv"),
+        "strict rest": ([str(IMU_DATA / "myo_spec_2s.csv"), "--calibration", "rest"], "no rest period"),
+        "no vqf": ([str(IMU_DATA / "myo_spec_2s.csv"), "--orientation", "vqf"], "vqf"),
+    }
+
+
+def test_evaluate_imu_input_errors_are_one_line(tmp_path):
+    import importlib.util
+
+    for name, (args, phrase) in _bad_inputs(tmp_path).items():
+        if name == "no vqf" and importlib.util.find_spec("vqf") is not None:
+            continue
+        result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", *args)
+        assert result.returncode == 2, (name, result.stderr)
+        assert "Traceback" not in result.stderr and result.stderr.strip().count("\n") == 0, (name, result.stderr)
+        assert phrase in result.stderr and result.stderr.startswith("evaluate.py: error: "), (name, result.stderr)
+
+
+def test_evaluate_imu_randomly_corrupted_files_never_trace_back(tmp_path):
+    """A few of the fuzz test's corruptions through the CLI: a result (0) or one line (2)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_imu_fuzz import corrupt
+
+    rng = np.random.default_rng(7)
+    base = (IMU_DATA / "myo_spec_2s.csv").read_bytes()
+    for case in range(4):
+        path = tmp_path / f"corrupt{case}.csv"
+        path.write_bytes(corrupt(base, rng))
+        result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(path))
+        assert result.returncode in (0, 2) and "Traceback" not in result.stderr, result.stderr
+        if result.returncode == 2:
+            assert result.stderr.strip().count("\n") == 0 and f"corrupt{case}.csv" in result.stderr

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from snntd3_jax.imu import ImuFormatError, load_recording, write_myo_csv, write_si_csv
-from snntd3_jax.imu.io import MYO_COLUMNS, detect_format
+from snntd3_jax.imu.io import MYO_COLUMNS, CsvOptions, detect_format
 from snntd3_jax.imu.recording import GRAVITY, from_samples
 from snntd3_jax.imu.synthetic import SyntheticConfig, synthetic_stream
 
@@ -48,9 +48,9 @@ def field(line, column):
     return line.split(",")[MYO_COLUMNS.index(column)]
 
 
-def assert_one_line_error(path, *phrases, fmt="auto"):
+def assert_one_line_error(path, *phrases, fmt="auto", options=CsvOptions()):
     with pytest.raises(ImuFormatError) as info:
-        load_recording(path, fmt=fmt)
+        load_recording(path, fmt=fmt, options=options)
     message = str(info.value)
     assert "\n" not in message
     assert message.startswith(str(path))
@@ -191,22 +191,31 @@ def test_flat_topped_accelerometer_without_known_range(tmp_path):
     assert_one_line_error(path, "accelerometer saturated", "flat at its extreme value")
 
 
-def test_wrong_units(tmp_path):
+def test_units_are_detected_reported_and_can_be_forced(tmp_path):
     n = 100
     t = np.arange(n) * 0.02
     in_g = write_si_csv(tmp_path / "g.csv", t, np.zeros((n, 3)), np.tile([0.0, 0.0, 1.0], (n, 1)))
-    assert_one_line_error(in_g, "median accelerometer magnitude is 1", "wrong units")
+    rec = load_recording(in_g)
+    np.testing.assert_allclose(rec.acc[:, 2], GRAVITY)
+    assert "accelerometer g (detected, median |a| 1)" in rec.layout
+    assert_one_line_error(in_g, "median accelerometer magnitude is 1", "wrong units", options=CsvOptions(acc_unit="m/s2"))
     gyr = np.zeros((n, 3))
-    gyr[40:60, 2] = 120.0  # deg/s written as rad/s
+    gyr[40:60, 2] = 120.0  # deg/s written where rad/s belong
     in_deg = write_si_csv(tmp_path / "deg.csv", t, gyr, np.tile([0.0, 0.0, 9.81], (n, 1)))
-    assert_one_line_error(in_deg, "gyroscope reaches 120 rad/s", "wrong units")
+    rec = load_recording(in_deg)
+    assert np.max(rec.gyr[:, 2]) == pytest.approx(np.deg2rad(120.0))
+    assert "gyroscope deg/s (detected, peak 120 too fast for rad/s)" in rec.layout
+    assert_one_line_error(in_deg, "gyroscope reaches 120 rad/s", "wrong units", options=CsvOptions(gyro_unit="rad/s"))
 
 
-def test_timestamps_in_the_wrong_unit(myo_lines, tmp_path):
+def test_timestamps_in_another_unit(myo_lines, tmp_path):
     lines = [myo_lines[0]] + [
         set_field(line, "timestamp", str(int(field(line, "timestamp")) // 1000)) for line in myo_lines[1:]
-    ]  # milliseconds where microseconds belong
-    assert_one_line_error(write(tmp_path, lines), "sampling rate of 5.002e+04 Hz is implausible", "wrong unit")
+    ]  # milliseconds where the SPEC has microseconds
+    path = write(tmp_path, lines)
+    rec = load_recording(path)
+    assert rec.rate_hz == 50.0 and "time ms (detected, 50 Hz)" in rec.layout
+    assert_one_line_error(path, "sampling rate of 5.002e+04 Hz is implausible", "wrong unit", options=CsvOptions(time_unit="us"))
 
 
 def test_broad_file_problems(tmp_path):

@@ -3,8 +3,8 @@
 Numpy (h5py optionally for BROAD files, vqf optionally as a reference filter), no JAX; the
 target constants and the replay come from ``envs``, which imports classic MuJoCo.
 
-    rec = load_recording("arm.csv")                         # Myo CSV, SI CSV or BROAD HDF5
-    stream = imu_targets(rec)                               # calibrate, fuse, map, holds
+    rec = load_recording("arm.csv")                         # Myo exports, SI CSV or BROAD HDF5
+    stream = imu_targets(rec, calibration="auto")           # calibrate, fuse, map, holds
     result = replay(policy, stream.t, stream.targets, stream.holds)
     plot_replay(result, "replay.png")
 """
@@ -12,12 +12,12 @@ target constants and the replay come from ``envs``, which imports classic MuJoCo
 from snntd3_jax.imu.calibration import Calibration, CalibrationError, calibrate
 from snntd3_jax.imu.fusion import FusionParams, estimate_orientation, roll_pitch_yaw, roll_pitch_yaw_deg
 from snntd3_jax.imu.holds import detect_holds
-from snntd3_jax.imu.io import load_recording, write_myo_csv, write_si_csv
+from snntd3_jax.imu.io import CsvOptions, load_recording, write_myo_csv, write_si_csv
 from snntd3_jax.imu.mapping import in_workspace, orientation_to_targets
 from snntd3_jax.imu.metrics import orientation_errors, rms_error_deg
 from snntd3_jax.imu.pipeline import ImuTargets, imu_targets
 from snntd3_jax.imu.plot import plot_replay
-from snntd3_jax.imu.recording import ImuFormatError, Recording, resample
+from snntd3_jax.imu.recording import ImuFormatError, Recording, RecordingError, resample
 
 # the function shadows its module's name here; import the module's other names with
 # ``from snntd3_jax.imu.replay import ReplayResult``
@@ -27,10 +27,12 @@ from snntd3_jax.imu.synthetic import SyntheticConfig, SyntheticTruth, synthetic_
 __all__ = [
     "Calibration",
     "CalibrationError",
+    "CsvOptions",
     "FusionParams",
     "ImuFormatError",
     "ImuTargets",
     "Recording",
+    "RecordingError",
     "ReplayResult",
     "SyntheticConfig",
     "SyntheticTruth",

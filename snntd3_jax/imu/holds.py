@@ -19,7 +19,7 @@ def detect_holds(
     """Holds (K, 2): [start, end] times in s where the arm turns slower than ``max_rate``.
 
     t (N,) s, uniform; gyr (N, 3) rad/s; ``gyro_bias`` (3,) rad/s is subtracted first. The
-    angular speed is smoothed by a centred moving average over ``smooth_s`` (offline: holds
+    angular velocity is smoothed by a centred moving average over ``smooth_s`` (offline: holds
     define the trials after the fact), and every run below ``max_rate`` rad/s lasting at
     least ``min_duration_s`` is a hold. A human hold sways by a fraction of a degree, well
     under the 5 deg/s default; a reach peaks at tens of deg/s.
@@ -30,14 +30,16 @@ def detect_holds(
         return np.zeros((0, 2))
     if gyro_bias is not None:
         gyr = gyr - np.asarray(gyro_bias, dtype=float)
-    speed = np.linalg.norm(gyr, axis=1)
     dt = float(np.median(np.diff(t)))
     width = max(1, round(smooth_s / dt))
     if width > 1:
+        # the rate vector is averaged before its norm is taken: white noise (several deg/s
+        # per axis on a Myo) then averages out instead of adding up in the norm; edge-padded
+        # so the ends are not pulled towards zero
         kernel = np.ones(width) / width
-        # edge-padded so the ends are not pulled towards zero
-        padded = np.pad(speed, (width // 2, width - 1 - width // 2), mode="edge")
-        speed = np.convolve(padded, kernel, mode="valid")
+        padded = np.pad(gyr, ((width // 2, width - 1 - width // 2), (0, 0)), mode="edge")
+        gyr = np.stack([np.convolve(padded[:, i], kernel, mode="valid") for i in range(3)], axis=1)
+    speed = np.linalg.norm(gyr, axis=1)
     slow = speed < max_rate
     edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)

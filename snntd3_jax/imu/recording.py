@@ -28,6 +28,9 @@ class ImuFormatError(ValueError):
         super().__init__(f"{self.source}: {self.problem}")
 
 
+RecordingError = ImuFormatError  # the one error type of the IMU pipeline: a file or stream a user gave that cannot be used
+
+
 @dataclass(frozen=True, eq=False)
 class Recording:
     """One IMU stream on a uniform clock, in SI units, body (sensor) frame."""
@@ -42,6 +45,7 @@ class Recording:
     source: str = ""  # file path, or a description for generated data
     fmt: str = ""  # "myo", "si", "broad" or "synthetic"
     t_start_s: float = 0.0  # the source's own timestamp of t = 0, s
+    layout: str = ""  # one line: the columns and units the reader used, and how it knew
 
     @property
     def n(self) -> int:
@@ -179,13 +183,13 @@ def _check_units(source, gyr, acc, limits):
     if not 0.5 * GRAVITY < norm < 2.0 * GRAVITY:
         raise ImuFormatError(
             source,
-            f"median accelerometer magnitude is {norm:.3g} m/s^2, not near 9.81: wrong units (g instead of m/s^2?)",
+            f"median accelerometer magnitude is {norm:.3g} m/s^2, not near 9.81: wrong units (g instead of m/s^2? see --imu-acc-unit)",
         )
     peak = float(np.max(np.abs(gyr)))
     if peak > limits.max_gyr:
         raise ImuFormatError(
             source,
-            f"gyroscope reaches {peak:.4g} rad/s, above {limits.max_gyr:g}: wrong units (deg/s instead of rad/s?)",
+            f"gyroscope reaches {peak:.4g} rad/s, above {limits.max_gyr:g}: wrong units (deg/s instead of rad/s? see --imu-gyro-unit)",
         )
 
 
@@ -243,6 +247,7 @@ def from_samples(
     rate_hz: float | None = None,
     limits: Limits = Limits(),
     notes=(),
+    layout: str = "",
 ) -> Recording:
     """A ``Recording`` from raw samples in SI units, checked, bridged and on a uniform clock.
 
@@ -285,7 +290,7 @@ def from_samples(
     auto_rate, uniform = _uniform_rate(t)
     if not 1.0 <= auto_rate <= 10_000.0:
         raise ImuFormatError(
-            source, f"sampling rate of {auto_rate:.4g} Hz is implausible: timestamps in the wrong unit?"
+            source, f"sampling rate of {auto_rate:.4g} Hz is implausible: timestamps in the wrong unit? (see --imu-time-unit)"
         )
     t0 = float(t[0])
     if rate_hz is None and uniform:
@@ -297,7 +302,9 @@ def from_samples(
         rel = t - t0
         gyr = np.stack([np.interp(t_new, rel, gyr[:, i]) for i in range(3)], axis=1)
         acc = np.stack([np.interp(t_new, rel, acc[:, i]) for i in range(3)], axis=1)
-        quat = None if quat is None else quat_ops.interpolate(rel, quat, t_new)
+        if quat is not None:
+            with np.errstate(invalid="ignore", divide="ignore"):  # zero or NaN rows stay NaN (reported above)
+                quat = quat_ops.interpolate(rel, quat, t_new)
         if movement is not None:
             nearest = np.clip(np.searchsorted(rel, t_new - 0.5 / rate_hz), 0, len(rel) - 1)
             movement = movement[nearest]
@@ -312,6 +319,7 @@ def from_samples(
         source=str(source),
         fmt=fmt,
         t_start_s=t0,
+        layout=layout,
     )
 
 
