@@ -76,7 +76,7 @@ def run_imu_evaluation(policy: Policy, args) -> int:
         summary["recording_warnings"] = list(recording.warnings)
     width = max(len(k) for k in summary)
     for key, value in summary.items():
-        if isinstance(value, dict):
+        if isinstance(value, dict) or key in ("units", "trial_notes"):  # printed above
             continue
         text = f"{value:.4f}" if isinstance(value, float) else str(value)
         print(f"{key:<{width}}  {text}")

@@ -160,3 +160,15 @@ def test_unusable_paths_are_one_line_errors(tmp_path):
         locked.chmod(0)
         with pytest.raises(ImuFormatError, match="permission denied"):
             load_recording(locked)
+
+
+def test_date_time_stamps(tmp_path):
+    start = np.datetime64("2019-05-01T12:00:00.000")
+    lines = ["time,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z"] + [
+        f"{str(start + np.timedelta64(20 * i, 'ms')).replace('T', ' ')},0.5,0,0,0,0,1.0" for i in range(100)
+    ]
+    path = tmp_path / "clock.csv"
+    path.write_text("\n".join(lines) + "\n")
+    rec = load_recording(path)
+    assert rec.rate_hz == 50.0 and "time s (date-time stamps)" in rec.layout
+    assert rec.t_start_s == pytest.approx(float(start.astype("datetime64[s]").astype(np.int64)))

@@ -25,7 +25,7 @@ optional quaternion (``orientation_w``, ``quat_w``, ``ori_w``, ``qw``, ``q0``...
 scalar first; ``quat_1``...``quat_4`` are ambiguous, see ``CsvOptions.quat_order``). A unit
 in the name (``gyro_x (rad/s)``, ``time_ms``) is used. Otherwise units are detected from the
 data and reported in ``Recording.layout``: the time unit (s, ms, us, ns) from the median step
-(the rate nearest 50 Hz wins), the accelerometer (m/s^2, g, raw /2048 g) from its median
+(the rate nearest 50 Hz wins; date-time stamps such as ``2019-05-01 12:00:00.020`` are read too), the accelerometer (m/s^2, g, raw /2048 g) from its median
 magnitude (about 9.81, 1 or 2048), the quaternion's raw scale from its norm, the gyroscope
 (rad/s, deg/s, raw /16 deg/s) from the device quaternion's rate of turn when the file has one,
 else from its peak (above 35 means not rad/s, above 2000 not deg/s), else the format's default
@@ -218,6 +218,16 @@ def _is_number(cell: str) -> bool:
     return cell != ""
 
 
+def _clock_time(cell: str) -> float | None:
+    """Seconds since 1970 of a date-time stamp ('2019-05-01 12:00:00.020', ISO 8601), or None."""
+    if not re.fullmatch(r"\d{4}-\d\d-\d\d[ T]\d\d:\d\d:\d\d(\.\d+)?", cell):
+        return None
+    try:
+        return float(np.datetime64(cell.replace(" ", "T"), "ns").astype(np.int64)) * 1e-9
+    except ValueError:
+        return None
+
+
 # -- column names ------------------------------------------------------------------------
 _AXIS = {"x": 0, "y": 1, "z": 2, "1": 0, "2": 1, "3": 2}
 _TIME_NAMES = {"t", "time", "timestamp", "time_stamp", "ts", "elapsed", "elapsed_time", "sample_time", "seconds"}
@@ -344,17 +354,19 @@ def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_n
     t, gyr, acc, quat = cols["t"], cols["g"], cols["a"], cols.get("q")
     said = []
 
-    def pick(kind, option, hint, detect, fallback):
+    def pick(option, hint, detect, fallback):
         if option != "auto":
             return option, "option"
         if hint is not None:
             return hint, "header"
-        unit, how = detect() if detect else (None, "")
+        unit, how = detect()
         if unit is not None:
             return unit, f"detected, {how}" if how else "detected"
         return fallback, f"assumed, {default['name']} default"
 
-    t_unit, how = pick("time", options.time_unit, hints.get("t"), lambda: _time_unit(t), default["t"])
+    t_unit, how = pick(options.time_unit, hints.get("t"), lambda: _time_unit(t), default["t"])
+    if hints.get("t_how") and options.time_unit == "auto":
+        how = hints["t_how"]
     said.append(f"time {t_unit} ({how})")
     t_s = t * TIME_UNITS[t_unit]
 
@@ -363,7 +375,7 @@ def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_n
         unit = _nearest(norm, {"m/s2": GRAVITY, "g": 1.0, "raw": MYO_ACC_SCALE})
         return unit, f"median |a| {norm:.4g}" if unit else ""
 
-    acc_unit, how = pick("acc", options.acc_unit, hints.get("a"), acc_detect, default["a"])
+    acc_unit, acc_how = pick(options.acc_unit, hints.get("a"), acc_detect, default["a"])
     acc_si = acc * ACC_UNITS[acc_unit]
 
     if quat is not None:
@@ -401,8 +413,7 @@ def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_n
             return "deg/s", f"peak {peak:.4g} too fast for rad/s"
         return None, ""
 
-    gyro_unit, gyro_how = pick("gyro", options.gyro_unit, hints.get("g"), gyro_detect, default["g"])
-    acc_how = pick("acc", options.acc_unit, hints.get("a"), acc_detect, default["a"])[1]
+    gyro_unit, gyro_how = pick(options.gyro_unit, hints.get("g"), gyro_detect, default["g"])
     said += [f"gyroscope {gyro_unit} ({gyro_how})", f"accelerometer {acc_unit} ({acc_how})"]
     if quat is not None:
         said.append(q_text)
@@ -454,6 +465,7 @@ def _table(path: Path, options: CsvOptions, notes: list):
             index[role] = c
     values = np.full((len(data), len(index)), np.nan)
     keys = list(index)
+    clock_times = False
     keep = np.ones(len(data), dtype=bool)
     for r, row in enumerate(data):
         while len(row) > width and row[-1] == "":
@@ -471,14 +483,18 @@ def _table(path: Path, options: CsvOptions, notes: list):
             try:
                 values[r, j] = _number(cell, decimal_comma)
             except ValueError:
+                if role == "t" and (stamp := _clock_time(cell)) is not None:
+                    values[r, j] = stamp
+                    clock_times = True
+                    continue
                 shown = cell if len(cell) <= 20 else cell[:17] + "..."
-                name = header[index[role]] if header else role
+                name = header[index[role]] if header and index[role] < len(header) else role
                 raise ImuFormatError(path, f"data row {r + 1}, column {name}: {shown!r} is not a number") from None
     values = values[keep]
     if len(values) == 0:
         raise ImuFormatError(path, "header only, no data rows")
     cols = {role: values[:, j] for j, role in enumerate(keys)}
-    hints = {}
+    hints = {"t": "s", "t_how": "date-time stamps"} if clock_times else {}
     for role, hint in roles:
         if role and hint:
             hints.setdefault(role[0] if role != "t" else "t", hint)
