@@ -6,6 +6,7 @@ binary junk. Each case runs the reader and the whole target pipeline (calibratio
 mapping, trials) in-process; the SAN replay runs for a few (the CLI tests run others).
 """
 
+import importlib.util
 import time
 from pathlib import Path
 
@@ -118,3 +119,33 @@ def test_odd_bytes(tmp_path, data):
     path = tmp_path / "odd.csv"
     path.write_bytes(data)
     assert run_case(path)[0] == "error"
+
+
+def test_corrupted_myo_capture_sets_and_hdf5_files(tmp_path):
+    """The per-sensor Myo Data Capture set (one file damaged) and the BROAD excerpt (bytes damaged)."""
+    import shutil
+
+    rng = np.random.default_rng(99)
+    outcomes = {"ok": 0, "error": 0}
+    for case in range(45):
+        folder = tmp_path / f"set{case}"
+        shutil.copytree(DATA / "myo_capture", folder)
+        victim = sorted(folder.iterdir())[case % 3]
+        victim.write_bytes(corrupt(victim.read_bytes(), rng))
+        outcomes[run_case(folder)[0]] += 1
+    assert outcomes["ok"] > 5 and outcomes["error"] > 5, outcomes
+    if importlib.util.find_spec("h5py") is None:
+        return
+    original = (DATA / "broad_03_excerpt_50hz.h5").read_bytes()
+    outcomes = {"ok": 0, "error": 0}
+    for case in range(24):
+        data = bytearray(original)
+        if case % 2:
+            data = data[: rng.integers(8, len(data))]
+        else:
+            for i in rng.integers(0, len(data) if case % 4 else 4096, size=rng.integers(1, 40)):
+                data[i] = rng.integers(256)
+        path = tmp_path / f"trial{case}.h5"
+        path.write_bytes(bytes(data))
+        outcomes[run_case(path)[0]] += 1
+    assert outcomes["error"] > 5, outcomes

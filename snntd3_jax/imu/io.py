@@ -702,7 +702,7 @@ def read_broad(path, *, rate_hz=None, limits: Limits | None = None, options: Csv
             movement = np.asarray(f["movement"], dtype=bool).reshape(-1) if "movement" in f else None
     except ImuFormatError:
         raise
-    except (OSError, ValueError, TypeError, KeyError) as err:
+    except (OSError, RuntimeError, ValueError, TypeError, KeyError) as err:  # h5py's errors on damaged files
         first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
         raise ImuFormatError(path, f"cannot read HDF5: {first}") from None
     if not np.isfinite(rate) or rate <= 0:
