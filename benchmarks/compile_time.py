@@ -28,6 +28,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from _tables import fixed, markdown_table, show_and_save, si3
+
 
 def worker(args: argparse.Namespace) -> dict:
     """Runs in the child process: lower and compile each program, then time the chunk."""
@@ -90,6 +92,21 @@ def collect(proc: subprocess.Popen, name: str, flags: str, phase: str) -> dict:
     return {"variant": name, "flags": flags, "phase": phase, **json.loads(lines[-1])}
 
 
+def render_markdown(data: dict) -> str:
+    """One row per (variant, cache): compile time per program, their total, the chunk's run time."""
+    rows = []
+    for r in data["rows"]:
+        if "error" in r:
+            rows.append([r["variant"], r["phase"], r["error"], None, None, None, None, None])
+            continue
+        c = r.get("compile_s") or {}
+        rows.append([r["variant"], r["phase"], fixed(c.get("init")), fixed(c.get("chunk")), fixed(c.get("evaluate")),
+                     fixed(r.get("total_s"), ".1f", " s"), fixed(r.get("chunk_s"), ".3f", " s"),
+                     si3(r.get("env_steps_per_s"))])
+    return markdown_table(["variant", "cache", "init s", "chunk s", "evaluation s", "total (lower + compile)",
+                           "chunk run", "env steps/s"], rows, "llrrrrrr")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--variant", action="append", default=None, metavar="NAME=FLAGS",
@@ -130,18 +147,9 @@ def main() -> None:
         for row in rows[-len(variants):]:
             print(json.dumps(row), flush=True)
 
+    results = {"actor": args.actor, "num_envs": args.num_envs, "concurrent": args.concurrent, "rows": rows}
     print(f"\n{args.actor} actor, {args.num_envs} envs, compile in {'concurrent' if args.concurrent else 'sequential'} processes")
-    print("| variant | phase | init s | chunk s (compile) | evaluate s | total (lower+compile) s | chunk run s | env steps/s |")
-    print("|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if "error" in r:
-            print(f"| {r['variant']} | {r['phase']} | {r['error']} | | | | | |")
-            continue
-        c = r["compile_s"]
-        print(f"| {r['variant']} | {r['phase']} | {c['init']:.1f} | {c['chunk']:.1f} | {c['evaluate']:.1f} | "
-              f"{r['total_s']:.1f} | {r['chunk_s']:.3f} | {r['env_steps_per_s'] / 1e3:.1f}k |")
-    if args.json:
-        Path(args.json).write_text(json.dumps({"rows": rows}, indent=2))
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

@@ -21,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 
+from _tables import markdown_table
+
 DEFAULT_CHECKPOINT = Path("checkpoints/reacher3d_snn")
 
 
@@ -33,27 +35,29 @@ def collect_observations(policy, envs: int, steps: int, seed: int):
     return visited_observations(env, policy.apply, envs, steps, seed)
 
 
-def markdown_table(report: dict) -> str:
-    """SAN against the same-size MLP, one row per figure."""
+def render_markdown(report: dict) -> str:
+    """SAN against the same-size MLP, one row per figure (the JSON of main)."""
     t, h = report["timesteps"], report["hidden"]
     rows = [
-        ("mean firing rate, layer 1 (spikes / neuron / step)", f"{report['firing_rate_layer1']:.3f}", "-"),
-        ("mean firing rate, layer 2", f"{report['firing_rate_layer2']:.3f}", "-"),
+        ("mean firing rate, layer 1 / layer 2 (spikes per neuron per step)",
+         f"{report['firing_rate_layer1']:.3f} / {report['firing_rate_layer2']:.3f}", None),
         ("spikes per action, layer 1 / layer 2",
-         f"{report['spikes_per_action_layer1']:.1f} / {report['spikes_per_action_layer2']:.1f}", "-"),
-        ("spikes per timestep, layer 1", " ".join(f"{v:.1f}" for v in report["spikes_per_timestep_layer1"]), "-"),
-        ("spikes per timestep, layer 2", " ".join(f"{v:.1f}" for v in report["spikes_per_timestep_layer2"]), "-"),
-        ("nonzero encoded inputs (of 36)", f"{report['nonzero_inputs_per_action']:.1f}", "36 (dense)"),
-        (f"MACs per action (SAN: T={t} x nonzero inputs x {h})", f"{report['macs_per_action']:,.0f}",
-         f"{report['mlp_equivalent_macs']:,.0f}"),
-        ("ACs per action (spikes x fan-out)", f"{report['acs_per_action']:,.0f}", "0"),
-        ("energy per action, nJ", f"{report['energy_pj_per_action'] / 1e3:.2f}",
-         f"{report['mlp_equivalent_energy_pj'] / 1e3:.2f}"),
-        ("energy, SAN / MLP", f"{report['energy_ratio_snn_to_mlp']:.3f}", "1"),
+         f"{report['spikes_per_action_layer1']:.1f} / {report['spikes_per_action_layer2']:.1f}", None),
     ]
-    lines = ["| per action | SAN | MLP (same size) |", "| --- | ---: | ---: |"]
-    lines += [f"| {name} | {san} | {mlp} |" for name, san, mlp in rows]
-    return "\n".join(lines)
+    for layer in (1, 2):
+        if f"spikes_per_timestep_layer{layer}" in report:
+            rows.append((f"spikes per timestep, layer {layer}",
+                         " ".join(f"{v:.1f}" for v in report[f"spikes_per_timestep_layer{layer}"]), None))
+    rows += [
+        ("nonzero encoded inputs (of 36)", f"{report['nonzero_inputs_per_action']:.1f}", "36 (dense)"),
+        (f"MACs (SAN: T = {t} x nonzero inputs x {h}, the real-valued first layer)", f"{report['macs_per_action']:,.0f}",
+         f"{report['mlp_equivalent_macs']:,.0f}"),
+        ("accumulates (spikes x fan-out)", f"{report['acs_per_action']:,.0f}", "0"),
+        (f"energy at {report.get('mac_pj', 4.6)} pJ/MAC and {report.get('ac_pj', 0.9)} pJ/AC",
+         f"{report['energy_pj_per_action'] / 1e3:.1f} nJ", f"{report['mlp_equivalent_energy_pj'] / 1e3:.1f} nJ"),
+        ("SAN / MLP", f"{report['energy_ratio_snn_to_mlp']:.2f}", "1"),
+    ]
+    return markdown_table(["per action", "SAN", "MLP (same size)"], rows, "lrr", drop_empty=False)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -98,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
           f"at a uniform random step of the first {args.steps}, deterministic policy; "
           f"{time.perf_counter() - start:.1f} s on {jax.devices()[0].device_kind}")
     print(f"prices: AC {AC_PJ} pJ, MAC {MAC_PJ} pJ (Horowitz, ISSCC 2014, 45 nm)\n")
-    print(markdown_table(report))
+    print(render_markdown(report))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         record = {"checkpoint": str(checkpoint), "envs": args.envs, "steps": args.steps, "seed": args.seed, **report}

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import jax
 
+from _tables import fixed, markdown_table
 from env_options import make_env, parse_options
 from env_throughput import rollout_fn
 
@@ -69,6 +70,16 @@ def summarise(trace_dir: Path, steps: int, wall_s: float, top: int) -> dict:
         ],
     }
     return per_step
+
+
+def render_markdown(data: dict) -> str:
+    """Per variant: kernels launched, kernel time and wall time per env step, HLO loops (run_all.py's env_profile.json)."""
+    rows = [[r["variant"] if r["variant"] == "env as shipped" else f"`{r['variant']}`", f"{r['num_envs']:,}",
+             fixed(r.get("kernels_per_step"), ".0f"), fixed(r.get("kernel_us_per_step"), ".0f", " us"),
+             fixed(r.get("wall_us_per_step"), ".0f", " us"),
+             None if r.get("hlo_while") is None else f"{r['hlo_while']} / {r['hlo_conditional']}"] for r in data["rows"]]
+    return markdown_table(["variant", "envs", "kernels per step", "kernel time per step", "wall time per step (traced)",
+                           "HLO while / conditional"], rows, "lrrrrr")
 
 
 def main() -> None:

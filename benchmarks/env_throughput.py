@@ -17,7 +17,6 @@ torques: the fingertip position gap over a 500-step episode.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
 
@@ -29,6 +28,7 @@ from mujoco import rollout
 
 import envs
 from envs import task
+from _tables import fixed, markdown_table, mega, ratio, show_and_save
 from env_options import describe, make_env, parse_options
 
 
@@ -135,6 +135,44 @@ def accuracy_gap(episodes: int = 20, steps: int = 500, tuned: mujoco.MjModel | N
     }
 
 
+def render_markdown(data: dict) -> str:
+    """The MJX table against classic MuJoCo, then the classic and accuracy figures (the JSON of main)."""
+    classic = data.get("classic") or {}
+    shipped = data.get("classic_as_shipped") or {}
+    slow = data.get("mjx_default_options") or []
+    cps, sps = (x if x and x == x else None for x in (classic.get("steps_per_s"), shipped.get("steps_per_s")))
+    threads = classic.get("threads")
+
+    def versus(x, other):  # 0.22x below one, 10.6x above
+        return None if not other else ratio(x / other, ".2f" if x < other else ".1f")
+
+    rows = []
+    for i, r in enumerate(data["mjx"]):
+        d = slow[i]["steps_per_s"] if i < len(slow) else None
+        rows.append([f"{r['num_envs']:,}", mega(r["steps_per_s"]), fixed(r["compile_s"], ".1f", " s"),
+                     versus(r["steps_per_s"], cps), versus(r["steps_per_s"], sps),
+                     None if d is None else f"{d / 1e6:.3g}M", versus(r["steps_per_s"], d)])
+    lines = [markdown_table(
+        ["envs", "MJX steps/s", "compile", f"vs classic MuJoCo, {threads} threads, same model",
+         "vs classic, the arm as shipped (touch sensor on)", "MJX, MuJoCo's default solver options", "ours / default"],
+        rows, "rrrrrrr"), ""]
+    if data.get("options"):
+        lines.append(f"MJX options: `{data['options']}`.")
+    if all(r.get("cache_size_after_calls") == 1 for r in data["mjx"]):
+        lines.append("`_cache_size()` is 1 after the timed calls in every row (no recompilation).")
+    if cps:
+        text = (f"Classic MuJoCo on the same host (`mujoco.rollout`, {threads} threads, {classic.get('nbatch', 0):,} "
+                f"rollouts of {data.get('steps', 200)} steps): {mega(cps)} steps/s with the MJX env's model")
+        lines.append(text + (f", {mega(sps)} with the arm as shipped (touch sensor on)." if sps else "."))
+    acc = data.get("accuracy")
+    if acc:
+        lines.append(f"Fingertip gap to MuJoCo's default solver options (classic MuJoCo, {acc['episodes']} episodes of "
+                     f"{acc['steps']} steps under random torques, {acc['steps_with_contact_fraction']:.0%} of the steps "
+                     f"in contact): {acc['fingertip_gap_mm_mean']:.2f} mm on average, "
+                     f"{acc['fingertip_gap_mm_max']:.1f} mm at worst.")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", type=int, nargs="+", default=[256, 4096, 65536])
@@ -150,7 +188,7 @@ def main() -> None:
     jax.config.update("jax_default_matmul_precision", "highest")
 
     results = {"device": jax.devices()[0].device_kind, "jax": jax.__version__, "mujoco": mujoco.__version__,
-               "cpu_count": os.cpu_count(), "mjx": [], "mjx_default_options": []}
+               "cpu_count": os.cpu_count(), "steps": args.steps, "mjx": [], "mjx_default_options": []}
     env = make_env(opts)
     results["options"] = describe(env.mj_model)
     print("options:", results["options"], flush=True)
@@ -174,22 +212,8 @@ def main() -> None:
         results["accuracy"] = accuracy_gap(tuned=env.mj_model)
         print("accuracy", results["accuracy"], flush=True)
 
-    classic = results["classic"]["steps_per_s"]
-    print(f"\nXLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}; options: {results['options']}")
-    print(f"| envs | MJX tuned steps/s | compile s | vs classic ({results['classic']['threads']} threads) | MJX default options steps/s |")
-    print("|---|---|---|---|---|")
-    for i, row in enumerate(results["mjx"]):
-        slow = results["mjx_default_options"][i]["steps_per_s"] if results["mjx_default_options"] else float("nan")
-        print(f"| {row['num_envs']:,} | {row['steps_per_s'] / 1e6:.2f}M | {row['compile_s']:.1f} | "
-              f"{row['steps_per_s'] / classic:.1f}x | {slow / 1e6:.2f}M |")
-    print(f"classic MuJoCo rollout, the MJX env's model: {classic / 1e6:.2f}M steps/s on {results['classic']['threads']} threads")
-    if "classic_as_shipped" in results:
-        print(f"classic MuJoCo rollout, the arm as shipped (touch sensor on): {results['classic_as_shipped']['steps_per_s'] / 1e6:.2f}M steps/s")
-    if "accuracy" in results:
-        print("accuracy against MuJoCo's default solver options:", results["accuracy"])
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump(results, f, indent=2)
+    print(f"\nXLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}")
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,49 @@ accuracy line (classic MuJoCo on the CPU).
 from __future__ import annotations
 
 import argparse
-import json
 
 import jax
 import jax.numpy as jnp
 from envs import reacher3d
+from _tables import markdown_table, ratio, show_and_save
 from env_options import make_env, parse_options
 from env_throughput import time_mjx
+
+
+def describe_variant(spec: str, iterations: int) -> str:
+    """An option set in words, as the arm differs from it: ``1 iteration, no warm start, touch sensor``."""
+    opts = parse_options(spec)
+    if opts.get("physics") == "only":
+        return "the same, `mjx.step` alone (no observation, reward, metrics or reset)"
+    on, off = opts.get("on", "").split("+"), opts.get("off", "").split("+")
+    words = [f"{iterations} iteration{'s' if iterations != 1 else ''}",
+             "warm start" if "warmstart" in on else "no warm start",
+             "touch sensor" if "sensor" in on else "no touch sensor"]
+    words += [f"{flag} off" for flag in off if flag and flag not in ("warmstart", "sensor")]
+    words += [f"{k}={v}" for k, v in opts.items() if k not in ("iter", "on", "off")]
+    return ", ".join(words) + (" (as shipped)" if not spec else "")
+
+
+def render_markdown(data: dict) -> str:
+    """One row per variant, one column per number of envs; the shipped env also against the first variant."""
+    counts = sorted({r["num_envs"] for r in data["rows"]})
+    variants = list(dict.fromkeys(r["variant"] for r in data["rows"]))
+    cell = {(r["variant"], r["num_envs"]): r for r in data["rows"]}
+    first = variants[0]
+    rows = []
+    for v in variants:
+        spec = "" if v == "env as shipped" else v
+        iterations = next(r["iterations"] for r in data["rows"] if r["variant"] == v)
+        row = [describe_variant(spec, iterations), f"`{spec}`" if spec else '`""`']
+        for n in counts:
+            r = cell.get((v, n))
+            text = None if r is None else f"{r['steps_per_s'] / 1e6:#.3g}M"
+            base = cell.get((first, n))
+            if r is not None and v == "env as shipped" and v != first and base:
+                text += f" ({ratio(r['steps_per_s'] / base['steps_per_s'], '.2f')})"
+            row.append(text)
+        rows.append(row)
+    return markdown_table(["options", "`--variant`", *(f"{n:,} envs" for n in counts)], rows, "ll" + "r" * len(counts))
 
 
 def main() -> None:
@@ -46,14 +82,9 @@ def main() -> None:
             rows.append(r)
             print(r, flush=True)
     reacher3d._select = inputs_only
-    print(f"\n{jax.devices()[0].device_kind}")
-    print("| variant | envs | steps/s | compile s |")
-    print("| --- | ---: | ---: | ---: |")
-    for r in rows:
-        print(f"| {r['variant']} | {r['num_envs']:,} | {r['steps_per_s'] / 1e6:.3f}M | {r['compile_s']:.1f} |")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"device": jax.devices()[0].device_kind, "rows": rows}, f, indent=2)
+    results = {"device": jax.devices()[0].device_kind, "rows": rows}
+    print(f"\n{results['device']}")
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

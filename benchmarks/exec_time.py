@@ -13,7 +13,6 @@ same actions; the table gives the largest difference from the numpy actions.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 
 import jax
@@ -21,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
+from _tables import fixed, markdown_table, sci, show_and_save
 from snntd3_jax.evaluation import time_policy, visited_observations
 from snntd3_jax.policy import load_policy
 
@@ -34,6 +34,13 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
+
+def render_markdown(data: dict) -> str:
+    """One row per implementation: median and p95 ms per action, largest difference to numpy's actions."""
+    rows = [[r["implementation"], r["device"], fixed(r["median_ms"], ".3f", " ms"), fixed(r["p95_ms"], ".3f", " ms"),
+             sci(r.get("max_diff"))] for r in data["rows"]]
+    return markdown_table(["implementation", "device", "median", "p95", "max difference to numpy's actions"], rows, "llrrr")
 
 
 def main() -> None:
@@ -56,17 +63,11 @@ def main() -> None:
         name = cpu_name() if device.platform == "cpu" else device.device_kind
         rows.append({"implementation": f"JAX ({device.platform})", "device": name, "times": times,
                      "max_diff": float(np.abs(actions - reference).max())})
+    results = {"checkpoint": args.checkpoint, "observations": len(obs), "rows": [
+        {**{k: v for k, v in r.items() if k != "times"}, "median_ms": float(np.median(r["times"]) * 1e3),
+         "p95_ms": float(np.percentile(r["times"], 95) * 1e3)} for r in rows]}
     print(f"SAN {policy.config.hidden}x2 IF neurons, T={policy.config.timesteps}, batch 1, {len(obs)} observations")
-    print("| implementation | device | median ms | p95 ms | max |action - numpy action| |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['implementation']} | {r['device']} | {np.median(r['times']) * 1e3:.4f} | "
-              f"{np.percentile(r['times'], 95) * 1e3:.4f} | {r['max_diff']:.2e} |")
-    if args.json:
-        out = [{**{k: v for k, v in r.items() if k != "times"}, "median_ms": float(np.median(r["times"]) * 1e3),
-                "p95_ms": float(np.percentile(r["times"], 95) * 1e3)} for r in rows]
-        with open(args.json, "w") as f:
-            json.dump(out, f, indent=2)
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

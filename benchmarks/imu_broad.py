@@ -1,8 +1,8 @@
 """Orientation error of the IMU fusion on the BROAD trials, gyroscope + accelerometer at 50 Hz.
 
-    python benchmarks/imu_broad.py [DATA_DIR] [--rate 50] [--methods kalman,complementary,vqf]
+    python benchmarks/imu_broad.py DATA_DIR [--rate 50] [--methods kalman,complementary,vqf] [--json broad.json]
 
-For each BROAD HDF5 trial in DATA_DIR (default: ../shared/data/broad next to the repository),
+For each BROAD HDF5 trial in DATA_DIR (BROAD, Laidig et al., Data 2021, CC BY 4.0),
 the 285.714 Hz IMU data are decimated to ``--rate`` Hz in two ways: "point" (the signals
 interpolated at the new sample times, no low-pass, so vibration aliases) and "mean" (each
 sample the mean over its period, as a sensor with an averaging filter reports). The optical
@@ -13,7 +13,8 @@ as the BROAD authors score 6-D filters. ``opt_quat`` and the IMU share one frame
 (the IMU-to-marker alignment is applied in the files): the errors below, about 1.5 degrees
 with nothing but a heading offset removed, would be impossible otherwise.
 
-Prints one markdown table per decimation, per trial and the mean, in degrees. ``vqf`` runs
+Prints one markdown table per decimation, per trial and the mean, in degrees (``--json``
+writes them). ``vqf`` runs
 only when the optional vqf package is installed. The five trials shipped with the project
 are tuning data: the filter defaults were chosen on them.
 """
@@ -27,11 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
+from _tables import markdown_table, show_and_save
 from snntd3_jax.imu import estimate_orientation, load_recording
 from snntd3_jax.imu.metrics import rms_error_deg
 from snntd3_jax.imu.recording import resample
-
-DEFAULT_DIR = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "broad"
 
 
 def have_vqf() -> bool:
@@ -53,22 +53,32 @@ def score_trial(path: Path, rate_hz: float, antialias: bool, methods) -> dict:
     return row
 
 
-def markdown(rows, methods, title) -> str:
-    lines = [f"**{title}** (RMS orientation error, degrees, heading offset removed)", ""]
-    lines.append("| trial | scored samples | " + " | ".join(methods) + " |")
-    lines.append("| --- | ---: | " + " | ".join("---:" for _ in methods) + " |")
-    for r in rows:
-        lines.append(f"| {r['trial']} | {r['samples']} | " + " | ".join(f"{r[m]:.2f}" for m in methods) + " |")
-    lines.append("| **mean** | | " + " | ".join(f"**{np.mean([r[m] for r in rows]):.2f}**" for m in methods) + " |")
-    return "\n".join(lines)
+KINDS = {"point": "point samples, no low-pass", "mean": "each sample the mean over its period"}
+
+
+def render_markdown(data: dict) -> str:
+    """Per trial and method, the RMS orientation error in degrees; the mean of each method (the JSON of main)."""
+    methods = data["methods"]
+    parts = []
+    for kind, block in data["decimations"].items():
+        if not block.get("rows"):
+            parts.append(f"{KINDS.get(kind, kind)}: mean " + ", ".join(f"{m} {block['mean'][m]:.2f}" for m in methods)
+                         + " degrees.")
+            continue
+        rows = [[r["trial"], r.get("samples"), *(f"{r[m]:.2f}" for m in methods)] for r in block["rows"]]
+        rows.append(["**mean (degrees)**", None, *(f"**{block['mean'][m]:.2f}**" for m in methods)])
+        parts.append(f"At {data['rate_hz']:g} Hz, {KINDS.get(kind, kind)}:\n\n"
+                     + markdown_table(["trial", "scored samples", *methods], rows, "lr" + "r" * len(methods)))
+    return "\n\n".join(parts)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("data_dir", nargs="?", default=str(DEFAULT_DIR), help="folder of BROAD .hdf5 trials")
+    parser.add_argument("data_dir", help="folder of BROAD .hdf5 trials")
     parser.add_argument("--rate", type=float, default=50.0, help="decimated rate, Hz")
     parser.add_argument("--methods", default=None, help="comma-separated; default kalman,complementary[,vqf]")
     parser.add_argument("--decimation", choices=("point", "mean", "both"), default="both")
+    parser.add_argument("--json", type=Path, default=None, help="also write the scores to this JSON file")
     args = parser.parse_args(argv)
 
     data_dir = Path(args.data_dir)
@@ -77,13 +87,15 @@ def main(argv=None) -> int:
         print(f"error: no .hdf5 files in {data_dir}", file=sys.stderr)
         return 1
     methods = args.methods.split(",") if args.methods else ["kalman", "complementary"] + (["vqf"] if have_vqf() else [])
-    modes = {"point": [False], "mean": [True], "both": [False, True]}[args.decimation]
-    for antialias in modes:
-        rows = [score_trial(f, args.rate, antialias, methods) for f in files]
-        kind = "mean over each period" if antialias else "point samples, no low-pass"
-        print(markdown(rows, methods, f"BROAD at {args.rate:g} Hz, {kind}"))
+    kinds = {"point": ["point"], "mean": ["mean"], "both": ["point", "mean"]}[args.decimation]
+    results = {"rate_hz": args.rate, "methods": methods, "trials": [f.name for f in files], "decimations": {}}
+    for kind in kinds:
+        rows = [score_trial(f, args.rate, kind == "mean", methods) for f in files]
+        results["decimations"][kind] = {"rows": rows, "mean": {m: float(np.mean([r[m] for r in rows])) for m in methods}}
         seconds = {m: sum(r[f"{m}_s"] for r in rows) for m in methods}
-        print("\nrun time, s: " + ", ".join(f"{m} {s:.1f}" for m, s in seconds.items()) + "\n")
+        print("run time, s: " + ", ".join(f"{m} {s:.1f}" for m, s in seconds.items()))
+    print("RMS orientation error, degrees, one constant heading offset removed\n")
+    show_and_save(results, render_markdown, args.json)
     if not have_vqf():
         print("(vqf not installed: pip install vqf for the reference column)")
     return 0

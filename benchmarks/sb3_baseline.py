@@ -495,6 +495,31 @@ def _json_default(obj):
     return str(obj)
 
 
+def render_markdown(result: dict) -> str:
+    """The run in one table, then its success curve (the JSON of main)."""
+    from _tables import markdown_table
+
+    tr, fe, t95 = result["training"], result["final_eval"], result["time_to_0.95"]
+    host = result.get("host") or {}
+    rows = [
+        ("training budget", f"{tr['budget_s']:.0f} s"),
+        ("device", f"{host.get('cuda_device_name') or host.get('device', '?')} (torch threads: {host.get('torch_threads', '?')})"),
+        ("env steps/s in training", f"{tr['env_steps_per_s']:.1f}"),
+        ("env steps in the budget", f"{tr['env_steps']:,}"),
+        (f"success at the end ({fe['episodes']:,} fresh targets)",
+         f"reached {fe['reached_rate']:.3f}, held {fe['held_rate']:.3f} (median final distance "
+         f"{fe['median_final_distance_mm']:.0f} mm)"),
+        ("time to 0.95", f"not reached within {tr['budget_s']:.0f} s" if t95 is None
+         else f"{t95['train_time_s']:.0f} s of training, {t95['env_steps']:,} env steps"),
+    ]
+    table = markdown_table(["", "SB3 TD3 (classic MuJoCo)"], rows)
+    curve = [[f"{r['wall_clock_s']:.0f} s", None if r.get("env_steps") is None else f"{r['env_steps']:,}",
+              f"{r['episodes']:,}", f"{r['reached_rate']:.3f}", None if r.get("held_rate") is None else f"{r['held_rate']:.3f}",
+              f"{r['median_final_distance_mm']:.0f} mm"] for r in result["curve"] + [fe]]
+    return table + "\n\n" + markdown_table(
+        ["training time", "env steps", "targets", "reached", "held", "median final distance"], curve, "rrrrrr")
+
+
 def print_summary(result: dict) -> None:
     tr, fe, hp = result["training"], result["final_eval"], result["hyperparameters"]
     t95 = result["time_to_0.95"]

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,6 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from _tables import fixed, markdown_table, show_and_save, si3
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.sweep import stack_hyperparams
 from snntd3_jax.trainer import make_train
@@ -70,6 +70,27 @@ def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats
     }
 
 
+def render_markdown(data: dict) -> str:
+    """One row per member count: chunk time, its ratio to one member, throughput, memory, compile."""
+    one = next((r["chunk_s"] for r in data["rows"] if r["members"] == 1), None)
+    rows = [[str(r["members"]), fixed(r["chunk_s"], ".3f", " s"),
+             fixed(r.get("time_vs_one_member", r["chunk_s"] / one if one else None), ".2f"),
+             si3(r.get("env_steps_per_s_total")), fixed(_thousands(r.get("updates_per_s_total")), ".1f", "k"),
+             fixed(r.get("memory_per_member_mib"), ".0f", " MiB"), None if r.get("compile_s") is None else si3(r["compile_s"]) + " s"]
+            for r in data["rows"]]
+    config = data.get("config") or {}
+    table = markdown_table(["members", f"chunk ({config.get('iters_per_chunk', '?')} iterations)", "time / time(1 member)",
+                            "env steps/s, all members", "updates/s, all members", "device memory per member",
+                            "compile (programs at once)"], rows, "rrrrrrr")
+    return table + (f"\n\nNetworks' matmul precision `{config['network_precision']}`, {config.get('num_envs')} envs, "
+                    f"batch {config.get('batch_size')}, {config.get('updates_per_iter')} updates per iteration per member."
+                    if "network_precision" in config else "")
+
+
+def _thousands(x):
+    return None if x is None else x / 1e3
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--members", type=int, nargs="+", default=[1, 16, 64])
@@ -97,17 +118,13 @@ def main() -> None:
         del programs
     compiled.clear()
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
+    for r in rows:
+        r["time_vs_one_member"] = r["chunk_s"] / one
     print(f"\n{jax.devices()[0].device_kind}, {args.actor} actor, {args.num_envs} envs per member, "
           f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk, "
           f"network precision {args.network_precision!r}")
-    print("| members | chunk s | time / time(1 member) | env steps/s (all members) | updates/s (all) | MiB per member | compile s (concurrent) |")
-    print("|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['members']} | {r['chunk_s']:.3f} | {r['chunk_s'] / one:.2f} | {r['env_steps_per_s_total'] / 1e6:.2f}M | "
-              f"{r['updates_per_s_total'] / 1e3:.1f}k | {r['memory_per_member_mib']:.0f} | {r['compile_s']:.1f} |")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"device": jax.devices()[0].device_kind, "config": dataclasses.asdict(base), "rows": rows}, f, indent=2)
+    results = {"device": jax.devices()[0].device_kind, "config": dataclasses.asdict(base), "rows": rows}
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

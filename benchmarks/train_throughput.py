@@ -16,13 +16,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
 
+from _tables import fixed, markdown_table, show_and_save, si3
 from snntd3_jax import runtime
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import make_train
@@ -34,6 +34,20 @@ def _compile(trainer, hp, key):
     shape = jax.eval_shape(trainer.init, key, hp)
     chunk = jax.jit(trainer.chunk, donate_argnums=0).lower(shape, hp).compile()
     return init, chunk, time.perf_counter() - start
+
+
+ACTOR_NAMES = {"snn": "SAN", "mlp": "MLP"}
+
+
+def render_markdown(data: dict) -> str:
+    """One row per (actor, envs): env steps/s, gradient updates/s, compile time (the JSON of main)."""
+    rows = [[ACTOR_NAMES.get(r["actor"], r["actor"]), f"{r['num_envs']:,}", si3(r["env_steps_per_s"]),
+             f"{r['updates_per_s']:,.0f}", fixed(r["compile_s"], ".1f", " s")] for r in data["rows"]]
+    n = len(data["rows"])
+    table = markdown_table(["actor", "envs", "env steps/s", "gradient updates/s", f"compile ({n} at once)"], rows, "lrrrr")
+    if data.get("compile_wall_s") is not None:
+        table += f"\n\nThe {n} programs compiled concurrently in threads, {data['compile_wall_s']:.1f} s for all {n}."
+    return table
 
 
 def main() -> None:
@@ -91,13 +105,8 @@ def main() -> None:
     device = jax.devices()[0].device_kind
     print(f"\n{device}, {args.iters_per_chunk} iterations per timed chunk, batch {TrainConfig.batch_size}, "
           f"{TrainConfig.updates_per_iter} updates per iteration")
-    print("| actor | envs | env steps/s | gradient updates/s | compile s (concurrent) |")
-    print("|---|---:|---:|---:|---:|")
-    for r in rows:
-        print(f"| {r['actor']} | {r['num_envs']:,} | {r['env_steps_per_s'] / 1e3:.1f}k | {r['updates_per_s']:,.0f} | {r['compile_s']:.1f} |")
-    if args.json:
-        with open(args.json, "w") as f:
-            json.dump({"device": device, "compile_wall_s": compile_wall, "rows": rows}, f, indent=2)
+    results = {"device": device, "compile_wall_s": compile_wall, "rows": rows}
+    show_and_save(results, render_markdown, args.json)
 
 
 if __name__ == "__main__":

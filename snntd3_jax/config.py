@@ -12,7 +12,7 @@ paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, 
 larger batch (1024 instead of 256), since each iteration brings ``num_envs`` new
 transitions, and 8 gradient updates per iteration of 256 envs (each transition is then
 sampled about 32 times), so that the learner keeps up with 256 envs' worth of data. These two
-were chosen, not tuned: benchmarks/RESULTS.md section 2 has the runs made with them and what
+were chosen, not tuned: benchmarks/RESULTS.md section 4 has the runs made with them and what
 else was tried.
 """
 

@@ -18,7 +18,7 @@ dynamic position, ``buffer_sample`` gathers random rows), read from the compiled
 - sharded buffer: each iteration all-gathers the *whole* buffer for the dynamic-position
   write (it does not line up with the envs' shards), and each sampled batch is a masked
   gather plus an all-reduce; so it saves no memory and costs a full-buffer all-gather per
-  iteration. Kept for the layout the issue names and for comparison.
+  iteration. Kept as the other layout one would try, and for comparison.
 
 Data-parallel updates (each device takes ``batch_size / N`` of the batch and the gradients
 are all-reduced, i.e. averaged as the gradient of the global batch mean) need one

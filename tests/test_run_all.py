@@ -1,12 +1,17 @@
-"""benchmarks/run_all.py renders its tables from the stages' JSON files (no GPU needed)."""
+"""benchmarks/run_all.py renders its tables from the stages' JSON files and keeps RESULTS.md in step (no GPU)."""
 
+import argparse
 import importlib
 import json
+import shutil
+import sys
 from pathlib import Path
 
 import pytest
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+ROOT = Path(__file__).resolve().parents[1]
+BENCHMARKS = ROOT / "benchmarks"
+DATA = Path(__file__).resolve().parent / "data" / "run_all"
 
 
 @pytest.fixture
@@ -15,60 +20,262 @@ def run_all(monkeypatch):
     return importlib.import_module("run_all")
 
 
-def _write(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(obj))
+@pytest.fixture
+def stored(run_all):
+    return run_all.load_results(DATA)
 
 
-def _run(out: Path, name: str, actor: str, seed: int, first_success: dict | None, eval_json: dict | None) -> None:
-    run = out / "runs" / name
-    _write(run / "config.json", {"actor": actor, "seed": seed})
-    _write(run / "summary.json", {"compile_s": 50.0, "wall_s": 300.0, "env_steps": 9_000_000,
-                                  "first_success": first_success, "last_eval": None})
-    if eval_json:
-        _write(run / "eval.json", eval_json)
+def _row(text: str, first_cell: str) -> str:
+    """The table row of ``text`` whose first cell is ``first_cell``."""
+    rows = [line for line in text.splitlines() if line.startswith(f"| {first_cell} |")]
+    assert len(rows) == 1, f"no single row {first_cell!r} in:\n{text}"
+    return rows[0]
 
 
-def test_render_computes_ratios_and_median(run_all, tmp_path):
-    _write(tmp_path / "scan.json", {"rows": [
-        {"members": 1, "chunk_s": 0.10, "memory_per_member_mib": 200.0, "compile_s": 60.0},
-        {"members": 16, "chunk_s": 0.15, "memory_per_member_mib": 100.0, "compile_s": 70.0},
-    ]})
-    _write(tmp_path / "throughput.json", {"rows": [
-        {"actor": "snn", "num_envs": 1024, "env_steps_per_s": 250_000.0, "updates_per_s": 1953.0, "compile_s": 40.0},
-    ]})
-    good = {"reached_rate": 0.98, "held_rate": 0.96, "final_distance_mm_median": 1.3}
-    _run(tmp_path, "snn_seed1", "snn", 1, {"wall_s": 120.0, "train_s": 50.0, "env_steps": 4_000_000}, good)
-    _run(tmp_path, "snn_seed2", "snn", 2, {"wall_s": 200.0, "train_s": 90.0, "env_steps": 7_000_000}, None)
-    _run(tmp_path, "snn_seed3", "snn", 3, None, None)  # never reached 0.95
-    _run(tmp_path, "mlp_seed1", "mlp", 1, None, None)
-
-    text = run_all.render(tmp_path)
-
-    assert "| 16 | 0.150 | 1.50 | 100 | 70.0 |" in text  # time(16) / time(1)
-    assert "| snn | 1,024 | 250.0k | 1,953 | 40.0 |" in text
-    assert "| snn_seed1 | 50.0 | 120.0 | 50.0 | 4.00M | 0.980 / 0.960 / 1.30 |" in text
-    assert "not reached (9.00M)" in text
-    # median over the three SAN seeds, the one that never got there counted as slower than all
-    assert "2 of 3 seeds reached it; median wall-clock 200.0 s" in text
+def _cells(row: str) -> list[str]:
+    return [c.strip() for c in row.strip("|").split("|")]
 
 
-def test_median_not_reached_when_most_seeds_fail(run_all, tmp_path):
-    _run(tmp_path, "snn_seed1", "snn", 1, {"wall_s": 120.0, "train_s": 50.0, "env_steps": 4_000_000}, None)
-    _run(tmp_path, "snn_seed2", "snn", 2, None, None)
-    _run(tmp_path, "snn_seed3", "snn", 3, None, None)
-    assert "1 of 3 seeds reached it; median wall-clock not reached" in run_all.render(tmp_path)
+def test_every_stage_with_a_table_has_stored_data(run_all, stored):
+    rendered = {name for name, stage in run_all.STAGES.items() if stage.render is not None}
+    assert rendered <= set(stored), f"no tests/data/run_all file for {sorted(rendered - set(stored))}"
+
+
+def test_env_tables_carry_the_stored_numbers(run_all, stored):
+    env = run_all.render_block("env", stored["env"])
+    # 1.23M: 0.62x classic (2.0M) below one, 1.2x the sensor-on classic, 10.0x MuJoCo's default options
+    assert _cells(_row(env, "256")) == ["256", "1.23M", "4.4 s", "0.62x", "1.2x", "0.123M", "10.0x"]
+    assert _cells(_row(env, "65,536"))[:5] == ["65,536", "43.2M", "5.6 s", "21.6x", "43.2x"]
+    assert "12 threads, 768 rollouts of 200 steps): 2.00M steps/s" in env
+    assert "42% of the steps in contact): 0.27 mm on average, 12.3 mm at worst" in env
+    variants = run_all.render_block("env_variants", stored["env_variants"])
+    assert _cells(_row(variants, "2 iterations, warm start, no touch sensor")) == [
+        "2 iterations, warm start, no touch sensor", "`iter=2,on=warmstart`", "0.400M", "5.00M"]
+    assert _cells(_row(variants, "1 iteration, no warm start, no touch sensor (as shipped)"))[2:] == [
+        "0.612M (1.53x)", "7.00M (1.40x)"]
+    profile = run_all.render_block("env_profile", stored["env_profile"])
+    assert _cells(_row(profile, "env as shipped")) == ["env as shipped", "256", "187", "301 us", "355 us", "3 / 1"]
+
+
+def test_learner_tables_carry_the_stored_numbers(run_all, stored):
+    tp = run_all.render_block("throughput", stored["throughput"])
+    assert _cells(_row(tp, "SAN")) == ["SAN", "256", "76.5k", "2,392", "21.2 s"]
+    assert _cells(_row(tp, "MLP")) == ["MLP", "1,024", "322k", "2,516", "19.8 s"]
+    comp = run_all.render_block("compile", stored["compile"])
+    assert "| default | warm | 0.2 | 7.7 | 0.6 | 8.6 s | 0.121 s | 99.3k |" in comp
+    assert "| no_autotune | cold | exit code 1 |" in comp
+    scan = run_all.render_block("scan", stored["scan"])
+    # no stored ratio: time(16) / time(1) from the chunk times
+    assert _cells(_row(scan, "16")) == ["16", "0.150 s", "1.50", "683k", "21.3k", "100 MiB", "70.0 s"]
+    ex = run_all.render_block("exec", stored["exec"])
+    assert _cells(_row(ex, "JAX (gpu)")) == ["JAX (gpu)", "Test Card 7", "0.235 ms", "0.346 ms", "6.1e-7"]
+
+
+def test_success_tables_and_median(run_all, stored):
+    data = stored["success"]
+    text = run_all.render_block("success", data)
+    assert _cells(_row(text, "SAN seed 1")) == ["SAN seed 1", "44.4 s (cold)", "120.0 s", "50.0 s", "4.00M",
+                                                "0.980 / 0.960 / 1.30 mm"]
+    assert "not reached in 100 s of training (300.0 s wall)" in _row(text, "SAN seed 3")
+    assert "10.24M at the end" in _row(text, "MLP seed 1")
+    # the seed that never got there counts as slower than all: median of (120, 200, inf) = 200
+    assert "2 of 3 seeds reached 0.95 (reached and held); median wall-clock 200.0 s" in text
+    compile_view = run_all.render_block("success", data, "compile")
+    assert _cells(_row(compile_view, "SAN seed 2")) == ["SAN seed 2", "warm", "6.6 s"]
+    curve = run_all.render_block("success", data, "curve")
+    assert _cells(_row(curve, "4.00M")) == ["4.00M", "0.971 / 0.955 (120 s)"]
+    heads = {h[0]: h for h in run_all.headline_success(data)}
+    assert heads["compile, warm cache (train.py, SAN)"][1:] == ("6.6-6.9 s", "<= 10 s", "yes")
+    with pytest.raises(run_all.UsageError):
+        run_all.render_block("success", data, "nope")
+
+
+def test_median_not_reached_when_most_seeds_fail(run_all, stored):
+    data = json.loads(json.dumps(stored["success"]))
+    data["runs"][1].update(wall_s=None, train_s=None, env_steps=None)
+    text = run_all.render_block("success", data)
+    assert "1 of 3 seeds reached 0.95 (reached and held); median wall-clock not reached" in text
+    assert run_all.headline_success(data)[0][3] == "no"
+
+
+def test_other_tables_carry_the_stored_numbers(run_all, stored):
+    base = run_all.render_block("baseline", stored["baseline"])
+    assert _cells(_row(base, "100 s")) == ["100 s", "4,100", "100", "0.020", "0.000", "150 mm"]
+    assert "reached 0.017, held 0.002 (median final distance 89 mm)" in base
+    assert "not reached within 300 s" in base
+    energy = run_all.render_block("energy", stored["energy"])
+    assert _cells(_row(energy, "spikes per action, layer 1 / layer 2"))[1] == "91.3 / 62.5"
+    assert _cells(_row(energy, "energy at 4.6 pJ/MAC and 0.9 pJ/AC"))[1:] == ["108.8 nJ", "347.4 nJ"]
+    imu = run_all.render_block("imu", stored["imu"])
+    assert _cells(_row(imu, "success rate (within 5 mm during the hold)"))[1] == "0.92"
+    assert _cells(_row(imu, "tracking error during holds, median / p95"))[1] == "1.22 / 2.56 mm"
+    broad = run_all.render_block("broad", stored["broad"])
+    assert _cells(_row(broad, "trial_B")) == ["trial_B", "800", "2.05", "1.88"]
+    assert "| **mean (degrees)** | - | **1.64** | **1.67** |" in broad
+    assert "mean kalman 1.31, vqf 1.29 degrees" in broad
+
+
+def test_block_carries_meta_and_commands(run_all, stored):
+    text = run_all.render_block("scan", stored["scan"])
+    assert text.startswith("card Test Card 7; CPU Test CPU, 3 cores; jax 9.9; 2030-01-02.")
+    assert "Reproduce: `python benchmarks/run_all.py --out DIR --stages scan`, which runs:" in text
+    assert "\n    python benchmarks/scan.py --json DIR/scan.json\n" in text
+
+
+def test_summary_has_one_row_per_headline(run_all, stored):
+    summary = run_all.render_summary(stored)
+    row = _row(summary, "MJX env steps/s, 256 envs")
+    assert _cells(row)[:6] == ["MJX env steps/s, 256 envs", "1.23M", ">= 1M", "yes", "Test Card 7", "2030-01-02"]
+    assert _cells(_row(summary, "scan time(16) / time(1), matmuls `highest`"))[1:4] == ["1.50", "<= 2.0", "yes"]
+    assert _cells(_row(summary, "SAN per action, numpy, batch 1, median"))[1:4] == ["0.041 ms", "<= 0.05 ms (CPU)", "yes"]
+
+
+PAGE = """# Title
+
+Prose before, kept as it is.
+
+<!-- rendered: scan -->
+stale table
+<!-- /rendered -->
+
+Prose between | with a pipe.
+
+<!-- rendered: success:curve -->
+<!-- /rendered -->
+
+<!-- rendered: summary -->
+old
+<!-- /rendered -->
+Prose after.
+"""
+
+
+def test_block_replacement_keeps_the_prose_and_is_idempotent(run_all, stored):
+    once = run_all.replace_blocks(PAGE, stored)
+    assert "stale table" not in once and "\nold\n" not in once
+    assert once.startswith("# Title\n\nProse before, kept as it is.\n\n<!-- rendered: scan -->\n")
+    assert "\n\nProse between | with a pipe.\n\n" in once and once.endswith("\nProse after.\n")
+    assert run_all.render_block("scan", stored["scan"]) in once
+    assert run_all.render_block("success", stored["success"], "curve") in once
+    assert run_all.replace_blocks(once, stored) == once
+    with pytest.raises(run_all.UsageError):
+        run_all.replace_blocks("<!-- rendered: nothing_here -->\n<!-- /rendered -->\n", stored)
+
+
+def test_update_results_copies_the_new_files_and_rerenders(run_all, tmp_path, monkeypatch, capsys):
+    results, page, out = tmp_path / "results", tmp_path / "RESULTS.md", tmp_path / "out"
+    results.mkdir()
+    out.mkdir()
+    shutil.copy(DATA / "scan.json", results / "scan.json")
+    shutil.copy(DATA / "success.json", results / "success.json")
+    page.write_text(PAGE)
+    monkeypatch.setattr(run_all, "RESULTS_DIR", results)
+    monkeypatch.setattr(run_all, "RESULTS_MD", page)
+    monkeypatch.setattr(run_all, "ROOT", tmp_path)
+    fresh = json.loads((DATA / "scan.json").read_text())
+    fresh["rows"][1]["chunk_s"] = 0.25  # a rerun: time(16) / time(1) = 2.50
+    (out / "scan.json").write_text(json.dumps(fresh))
+    assert run_all.main(["--out", str(out), "--render-only", "--update-results"]) == 0
+    assert json.loads((results / "scan.json").read_text())["rows"][1]["chunk_s"] == 0.25
+    text = page.read_text()
+    assert "| 16 | 0.250 s | 2.50 |" in text and "Prose before, kept as it is." in text
+    assert "| 16 | 0.250 s | 2.50 |" in (out / "results.md").read_text()
+    assert run_all.main(["--render-only", "--update-results"]) == 0  # from the committed files alone
+    assert page.read_text() == text
+
+
+def test_committed_results_render_into_results_md(run_all):
+    """benchmarks/RESULTS.md holds exactly what its committed JSON files render (rerun: --render-only --update-results)."""
+    page = (BENCHMARKS / "RESULTS.md").read_text()
+    assert run_all.replace_blocks(page, run_all.load_results(BENCHMARKS / "results")) == page
+    names = {m.group(2).partition(":")[0] for m in run_all.BLOCK.finditer(page)}
+    assert names - {"summary"} == set(run_all.load_results(BENCHMARKS / "results"))  # every file has its block
+
+
+def test_reproduce_command_names_only_its_stages(run_all):
+    argv = ["--out", "/somewhere/bench", "--stages", "success", "mlp", "--seeds", "1", "--update-results",
+            "--train-args", "--network-precision", "default"]
+    assert run_all._reproduce(argv, ["mlp"]) == (
+        "python benchmarks/run_all.py --out DIR --stages mlp --seeds 1 --train-args --network-precision default")
+
+
+def test_user_errors_end_in_one_line(run_all, tmp_path, capsys):
+    assert run_all.main(["--out", str(tmp_path), "--stages", "nope"]) == 2
+    assert run_all.main(["--stages", "env"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("run_all.py: error: ") for line in err)
+
+
+def test_collect_success_reads_the_run_folders(run_all, tmp_path):
+    run = tmp_path / "runs" / "snn_seed4"
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"actor": "snn", "seed": 4, "time_budget_s": 90.0}))
+    (run / "summary.json").write_text(json.dumps({"compile_s": 12.5, "wall_s": 99.0, "env_steps": 2_560_000,
+                                                  "first_success": {"wall_s": 97.5, "train_s": 61.0, "env_steps": 2_560_000}}))
+    (run / "cache.txt").write_text("warm")
+    (run / "log.csv").write_text("chunk,env_steps,wall_s,train_s,env_steps_per_s,updates_per_s,eval_reached_rate,eval_held_rate\n"
+                                 "1,64000,20.0,1.0,70000,2200,,\n2,128000,21.0,2.0,80000,2400,0.5,0.25\n"
+                                 "3,192000,22.0,3.0,90000,2600,,\n")
+    run_all.collect_success(tmp_path)
+    (row,) = json.loads((tmp_path / "success.json").read_text())["runs"]
+    assert (row["cache"], row["wall_s"], row["budget_s"], row["env_steps_per_s"], row["updates_per_s"]) == (
+        "warm", 97.5, 90.0, 80000.0, 2400.0)
+    assert row["curve"] == [{"env_steps": 128000, "wall_s": 21.0, "train_s": 2.0, "reached_rate": 0.5, "held_rate": 0.25}]
 
 
 def test_evaluate_stage_evaluates_the_returned_policy(run_all, tmp_path):
-    """A run that came back from the GPU without its orbax checkpoints (only policy/) gets eval.json."""
-    import argparse
-    import shutil
-
-    released = Path(__file__).resolve().parents[1] / "checkpoints" / "reacher3d_snn"
+    """A run folder with only its policy/ gets eval.json, and success.json picks it up."""
+    released = ROOT / "checkpoints" / "reacher3d_snn"
     run = tmp_path / "runs" / "snn_seed1"
     shutil.copytree(released, run / "policy", ignore=shutil.ignore_patterns("*.png", "*.csv", "README.md"))
-    run_all.stage_evaluate(argparse.Namespace(eval_episodes=4), tmp_path)
+    (run / "config.json").write_text(json.dumps({"actor": "snn", "seed": 1}))
+    (run / "summary.json").write_text(json.dumps({"compile_s": 1.0, "wall_s": 2.0, "env_steps": 64000}))
+    run_all.run_evaluate(argparse.Namespace(eval_episodes=4), tmp_path)
     result = json.loads((run / "eval.json").read_text())
     assert result["episodes"] == 4
     assert 0.0 <= result["held_rate"] <= result["reached_rate"] <= 1.0
+    assert json.loads((tmp_path / "success.json").read_text())["runs"][0]["eval"]["episodes"] == 4
+
+
+def test_a_new_stage_is_one_registry_entry(run_all, tmp_path, monkeypatch):
+    """A one-script stage: runs() fills in its JSON path, main() stamps the meta and renders the table."""
+    script = tmp_path / "peers.py"
+    script.write_text("import json, sys\njson.dump({'rows': [{'name': 'ppo', 'steps_per_s': 4242.0}]}, "
+                      "open(sys.argv[sys.argv.index('--json') + 1], 'w'))\n")
+    stage = run_all.Stage("peers.py: a peer trainer", run_all.runs(str(script), "--json", "{json}"),
+                          lambda d: run_all.markdown_table(["name", "steps/s"], [[r["name"], f"{r['steps_per_s']:.0f}"]
+                                                                                   for r in d["rows"]]))
+    monkeypatch.setitem(run_all.STAGES, "peers", stage)
+    monkeypatch.setattr(run_all, "_machine", lambda: {"date": "2030-01-02", "card": "Test Card 7"})
+    out = tmp_path / "out"
+    assert run_all.main(["--out", str(out), "--stages", "peers"]) == 0
+    meta = json.loads((out / "peers.json").read_text())["meta"]
+    assert meta["stage"] == "peers" and meta["card"] == "Test Card 7"
+    assert meta["commands"] == [f"python {script} --json DIR/peers.json"]
+    assert meta["reproduce"] == "python benchmarks/run_all.py --out DIR --stages peers"
+    assert "| ppo | 4242 |" in (out / "results.md").read_text()
+
+
+def test_success_runs_add_up_over_commands(run_all, tmp_path, monkeypatch):
+    """Seeds trained by two commands stay in one success.json whose meta names both commands."""
+    monkeypatch.setattr(run_all, "_machine", lambda: {"date": "2030-01-02", "card": "Test Card 7"})
+
+    def fake_train(args, out, seed, actor):  # what train.py leaves, without training
+        run = out / "runs" / f"{actor}_seed{seed}"
+        run.mkdir(parents=True)
+        (run / "config.json").write_text(json.dumps({"actor": actor, "seed": seed}))
+        (run / "summary.json").write_text(json.dumps({"compile_s": 1.0, "wall_s": 9.0 + seed, "env_steps": 64000,
+                                                      "first_success": {"wall_s": 8.0 + seed, "train_s": 4.0,
+                                                                        "env_steps": 64000}}))
+        run_all._run([sys.executable, "-c", "pass"], out, "success")
+        run_all.collect_success(out)
+
+    monkeypatch.setattr(run_all, "_train", fake_train)
+    out = tmp_path / "out"
+    for seed in ("1", "2"):
+        assert run_all.main(["--out", str(out), "--stages", "success", "--seeds", seed]) == 0
+    data = json.loads((out / "success.json").read_text())
+    assert [r["seed"] for r in data["runs"]] == [1, 2]
+    assert data["meta"]["reproduce"] == ("python benchmarks/run_all.py --out DIR --stages success --seeds 1 && "
+                                         "python benchmarks/run_all.py --out DIR --stages success --seeds 2")
+    assert "median wall-clock 9.5 s" in (out / "results.md").read_text()
