@@ -43,9 +43,18 @@ thread per core), which is what a user gets. On a small or shared CPU host whose
 busy, OpenMP's threads then fight over them and a TD3 update can get tens of times slower;
 ``--torch-threads 1`` avoids that. The JSON records the thread count used.
 
+Fair setting. ``--probe-settings`` first trains ``--probe-s`` seconds (default 60) in a fresh
+process for each of: CPU with one torch thread per usable core, CPU with one thread, and CUDA
+if torch sees a GPU; each probe evaluates one episode only, so its figure is training env
+steps/s. The long run then uses the fastest setting (``--device`` and ``--torch-threads`` are
+replaced by it); the JSON's ``probe`` lists every probe and the one chosen. A fair figure
+needs the host to itself: the JSON records the 1-minute load average before and after
+training (``host.load_average``), and the script warns when other work was running.
+
 Usage::
 
     python benchmarks/sb3_baseline.py --budget-s 600 --json runs/sb3.json --csv runs/sb3.csv
+    python benchmarks/sb3_baseline.py --probe-settings --budget-s 1800 --json runs/sb3_fair.json
 
 Needs the ``baseline`` extra (stable-baselines3, torch) besides the core install.
 """
@@ -58,7 +67,9 @@ import json
 import multiprocessing as mp
 import os
 import platform
+import subprocess
 import sys
+import tempfile
 import time
 from typing import Callable, Sequence
 
@@ -68,6 +79,7 @@ ENV_ID = "envs:Reacher3D-v0"  # "module:id" makes gym.make import (and so regist
 SUCCESS_LEVEL = 0.95
 EVAL_TAG = 0xE7A1
 FINAL_BLOCK = 1_000_000  # SeedSequence block of the final evaluation
+BUSY_LOAD = 1.0  # cores of other work (1-minute load average) above which the figure is not fair
 CURVE_COLUMNS = (
     "wall_clock_s",
     "env_steps",
@@ -113,6 +125,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--torch-threads", type=int, default=0, help="torch intra-op threads; 0: torch's default (all cores)"
     )
+    p.add_argument(
+        "--probe-settings",
+        action="store_true",
+        help="time CPU (all cores), CPU (1 thread) and CUDA first; train with the fastest",
+    )
+    p.add_argument("--probe-s", type=float, default=60.0, help="training seconds of each probe (60)")
     p.add_argument("--json", type=str, default=None, help="write the results here")
     p.add_argument("--csv", type=str, default=None, help="write the evaluation curve here")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
@@ -123,7 +141,69 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         p.error("episode and env counts must be >= 1")
     if args.eval_workers < 0 or args.torch_threads < 0:
         p.error("--eval-workers and --torch-threads must be >= 0")
+    if args.probe_s <= 0:
+        p.error("--probe-s must be positive")
     return args
+
+
+# --- device and thread probe -------------------------------------------------------------
+def probe_candidates(cuda_available: bool, cores: int) -> list[dict]:
+    """The settings ``--probe-settings`` times: CPU on every core, CPU on one, CUDA if present."""
+    candidates = [{"device": "cpu", "torch_threads": cores}]
+    if cores != 1:
+        candidates.append({"device": "cpu", "torch_threads": 1})
+    if cuda_available:
+        candidates.append({"device": "cuda", "torch_threads": 0})
+    return candidates
+
+
+def run_probe(args: argparse.Namespace, setting: dict) -> dict:
+    """Trains ``args.probe_s`` seconds with ``setting`` in a fresh process; its env steps/s."""
+    with tempfile.TemporaryDirectory() as tmp:
+        out = os.path.join(tmp, "probe.json")
+        cmd = [
+            sys.executable, os.path.abspath(__file__),
+            "--budget-s", str(args.probe_s), "--eval-every-s", "1e12",
+            "--eval-episodes", "1", "--final-eval-episodes", "1", "--eval-envs", "1", "--eval-workers", "0",
+            "--seed", str(args.seed), "--n-envs", str(args.n_envs), "--vec-env", args.vec_env,
+            "--gradient-steps", str(args.gradient_steps),
+            "--device", setting["device"], "--torch-threads", str(setting["torch_threads"]),
+            "--json", out, "--quiet",
+        ]  # fmt: skip
+        env = dict(os.environ)
+        if setting["torch_threads"] > 0:  # OpenMP's pool as large as torch's, not one per core
+            env["OMP_NUM_THREADS"] = str(setting["torch_threads"])
+        done = subprocess.run(cmd, env=env, capture_output=True, text=True)
+        if done.returncode != 0 or not os.path.isfile(out):
+            tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
+            return {**setting, "env_steps_per_s": None, "error": tail[0]}
+        with open(out) as f:
+            probe = json.load(f)
+    tr = probe["training"]
+    return {
+        **setting,
+        "torch_threads_used": probe["host"]["torch_threads"],
+        "device_name": probe["host"]["cuda_device_name"] or probe["host"]["device"],
+        "env_steps_per_s": tr["env_steps_per_s"],
+        "env_steps": tr["env_steps"],
+        "train_time_s": tr["train_time_s"],
+        "load_average": probe["host"]["load_average"],
+    }
+
+
+def choose_setting(probes: list[dict]) -> dict:
+    """The probe with the most env steps/s; ``ValueError`` if none ran."""
+    ran = [p for p in probes if p.get("env_steps_per_s")]
+    if not ran:
+        raise ValueError("no probe setting ran: " + "; ".join(f"{p['device']}: {p.get('error')}" for p in probes))
+    return max(ran, key=lambda p: p["env_steps_per_s"])
+
+
+def _load_average() -> float | None:
+    try:
+        return float(os.getloadavg()[0])
+    except (AttributeError, OSError):
+        return None
 
 
 # --- evaluation envs ---------------------------------------------------------------------
@@ -362,17 +442,44 @@ def _hyperparameters(model, sigma: float) -> dict:
 def main(argv: Sequence[str] | None = None) -> dict:
     args = parse_args(argv)
     import gymnasium as gym
-    import stable_baselines3 as sb3
-    import torch
+
+    try:
+        import stable_baselines3 as sb3
+        import torch
+    except ImportError as err:
+        print(f"error: {err.name} is not installed; pip install -e '.[baseline]' (stable-baselines3, torch)", file=sys.stderr)
+        sys.exit(2)
     from stable_baselines3 import TD3
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if args.torch_threads > 0:
-        torch.set_num_threads(args.torch_threads)
     log = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     wall0 = time.perf_counter()
+    probe = None
+    if args.probe_settings:
+        if args.device == "cuda" and not torch.cuda.is_available():
+            print("error: --device cuda but torch sees no CUDA device", file=sys.stderr)
+            sys.exit(2)
+        probes = []
+        for setting in probe_candidates(torch.cuda.is_available(), _usable_cores()):
+            log(f"probe: {setting['device']}, torch threads {setting['torch_threads'] or 'default'}, {args.probe_s:g} s ...")
+            probes.append(run_probe(args, setting))
+            rate = probes[-1]["env_steps_per_s"]
+            log(f"  {'failed: ' + probes[-1]['error'] if rate is None else f'{rate:.1f} env steps/s'}")
+        try:
+            best = choose_setting(probes)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(2)
+        args.device, args.torch_threads = best["device"], best["torch_threads"]
+        probe = {"probe_s": args.probe_s, "probes": probes, "chosen": {k: best[k] for k in ("device", "torch_threads")}}
+        log(f"chosen: {args.device}, torch threads {args.torch_threads or 'default'} ({best['env_steps_per_s']:.1f} env steps/s)")
+    if args.device == "cuda" and not torch.cuda.is_available():
+        print("error: --device cuda but torch sees no CUDA device", file=sys.stderr)
+        sys.exit(2)
+    if args.torch_threads > 0:
+        torch.set_num_threads(args.torch_threads)
 
     # setup, off the training clock
     s0 = time.perf_counter()
@@ -418,9 +525,11 @@ def main(argv: Sequence[str] | None = None) -> dict:
         )
 
     callback = _make_callback_class()(args.budget_s, args.eval_every_s, args.max_steps, evaluate)
+    load_before = _load_average()
     try:
         model.learn(total_timesteps=args.max_steps or 10**12, callback=callback, progress_bar=False)
         train_time = callback.train_time()
+        load_after = _load_average()
         env_steps = int(model.num_timesteps)
         f0 = time.perf_counter()
         final = summarise(pool.run(act, episode_seeds(args.seed, FINAL_BLOCK, args.final_eval_episodes)))
@@ -430,6 +539,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
         env.close()
     final.update(wall_clock_s=float(train_time), env_steps=env_steps, phase="final", eval_s=final_eval_s)
 
+    own_threads = torch.get_num_threads() if model.device.type == "cpu" else 1
     hit = next((row for row in curve + [final] if success(row)), None)
     result = {
         "baseline": "stable-baselines3 TD3, MlpPolicy defaults, NormalActionNoise(sigma=0.1)",
@@ -448,8 +558,15 @@ def main(argv: Sequence[str] | None = None) -> dict:
             "device": device,
             "cuda_device_name": torch.cuda.get_device_name(model.device) if model.device.type == "cuda" else None,
             "torch_threads": torch.get_num_threads(),
+            "load_average": {
+                "before_training": load_before,
+                "after_training": load_after,
+                # the last minute of training ran our own threads: what is left is someone else's
+                "other_work_estimate": None if load_after is None else max(0.0, load_after - own_threads),
+            },
         },
         "config": {k: v for k, v in vars(args).items() if k not in ("json", "csv", "quiet")},
+        "probe": probe,
         "hyperparameters": _hyperparameters(model, sigma),
         "training": {
             "budget_s": args.budget_s,
@@ -482,6 +599,13 @@ def main(argv: Sequence[str] | None = None) -> dict:
             writer.writeheader()
             writer.writerows(curve + [final])
     print_summary(result)
+    other = result["host"]["load_average"]["other_work_estimate"]
+    if other is not None and other > BUSY_LOAD:
+        print(
+            f"warning: about {other:.1f} cores of other work were running on this host during training, "
+            "so its env steps/s is not a fair figure",
+            file=sys.stderr,
+        )
     return result
 
 
@@ -501,6 +625,7 @@ def print_summary(result: dict) -> None:
     rows = [
         ("baseline", f"SB3 {result['versions']['stable_baselines3']} TD3 MlpPolicy {hp['net_arch']}, sigma 0.1"),
         ("device", result["host"]["cuda_device_name"] or result["host"]["device"]),
+        ("torch threads", str(result["host"]["torch_threads"])),
         ("train envs", str(result["config"]["n_envs"])),
         ("training time", f"{tr['train_time_s']:.1f} s of {tr['budget_s']:g} s ({tr['stopped_by']})"),
         ("env steps", f"{tr['env_steps']:,}"),
@@ -517,6 +642,13 @@ def print_summary(result: dict) -> None:
             else f"{t95['train_time_s']:.1f} s, {t95['env_steps']:,} steps ({t95['phase']} eval)",
         ),
     ]
+    if result.get("probe"):
+        rates = ", ".join(
+            f"{p['device']} x{p['torch_threads'] or 'default'}: "
+            + ("failed" if p["env_steps_per_s"] is None else f"{p['env_steps_per_s']:.1f}")
+            for p in result["probe"]["probes"]
+        )
+        rows.insert(1, (f"probe ({result['probe']['probe_s']:g} s each)", rates + " env steps/s"))
     width = max(len(k) for k, _ in rows)
     print("-" * (width + 40))
     for k, v in rows:

@@ -7,7 +7,9 @@ the IMU replay does at the IMU rate.
 
 from __future__ import annotations
 
+import math
 import os
+import types
 
 import gymnasium as gym
 import mujoco
@@ -16,6 +18,39 @@ from gymnasium import spaces
 
 from envs import task
 from envs.model import load_model
+
+
+def _scalar_where(cond, x, y):
+    """``numpy.where`` for one numpy-bool condition between two float64 (or two bool) scalars."""
+    if type(cond) is np.bool_:
+        kinds = {type(x), type(y)}
+        if kinds <= {np.float64, float}:
+            return np.float64(x if cond else y)
+        if kinds == {np.bool_}:
+            return x if cond else y
+    return np.where(cond, x, y)
+
+
+def _scalar_numpy() -> types.SimpleNamespace:
+    """numpy as ``envs.task`` uses it, faster on the one arm's (3,) arrays and scalars.
+
+    The task's formulas go through an array namespace so that MJX and this env share them;
+    on single joint vectors numpy's Python-level wrappers (``sum``, ``clip``, ``stack``,
+    ``where``) cost more than the arithmetic. Here they are the underlying ufuncs, or plain
+    selection for scalars, which compute the same float64 values bit for bit
+    (tests/test_classic.py checks it against numpy itself).
+    """
+    ns = types.SimpleNamespace(**{name: getattr(np, name) for name in dir(np) if not name.startswith("__")})
+    ns.sum = lambda x, axis=None: np.add.reduce(x, axis=axis)
+    ns.clip = lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi)
+    ns.stack = lambda arrays, axis=0: (
+        np.array(arrays) if axis == -1 and all(type(a) is np.float64 for a in arrays) else np.stack(arrays, axis=axis)
+    )
+    ns.where = _scalar_where
+    return ns
+
+
+SCALAR_NUMPY = _scalar_numpy()
 
 
 class Reacher3DEnv(gym.Env):
@@ -51,17 +86,19 @@ class Reacher3DEnv(gym.Env):
 
     # -- state -------------------------------------------------------------------------
     def _observe(self):
+        xp = SCALAR_NUMPY
         qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
-        _, tip = task.forward_kinematics(qpos, np)
-        ground, self_collision = task.collision_flags(qpos, np)
-        distance = float(np.linalg.norm(self.target - tip))
-        within = np.asarray(float(distance < self.success_radius))
-        obs = task.observation(qpos, qvel, self.target, tip, ground, self_collision, within, np)
+        elbow, tip = task.forward_kinematics(qpos, xp)
+        ground, self_collision = task.collision_flags_at(elbow, tip, xp)
+        delta = self.target - tip
+        distance = math.sqrt(delta.dot(delta))  # what numpy.linalg.norm computes for a vector
+        within = np.float64(distance < self.success_radius)
+        obs = task.observation(qpos, qvel, self.target, tip, ground, self_collision, within, xp)
         return obs.astype(np.float32), distance, ground, self_collision
 
     def fingertip(self) -> np.ndarray:
         """Fingertip position (3,) in metres, from the same kinematics as the observation."""
-        return task.forward_kinematics(self.data.qpos.copy(), np)[1]
+        return task.forward_kinematics(self.data.qpos.copy(), SCALAR_NUMPY)[1]
 
     def set_target(self, xyz) -> None:
         """Moves the target to ``xyz`` (3,) metres; takes effect from the next observation."""
@@ -105,22 +142,28 @@ class Reacher3DEnv(gym.Env):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (task.ACTION_SIZE,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")
-        if not np.all(np.isfinite(action)):
+        if not np.isfinite(action).all():
             raise ValueError(f"action must be finite, got {action}")
-        action = np.clip(action, -1.0, 1.0)
+        action = np.minimum(np.maximum(action, -1.0), 1.0)
         self.data.ctrl[:] = action
         mujoco.mj_step(self.model, self.data)
         obs, distance, ground, self_collision = self._observe()
         reward = float(
             task.reward(
-                np.asarray(distance), action, ground, self_collision, float(self.reached), self.success_radius, np
+                np.float64(distance),
+                action,
+                ground,
+                self_collision,
+                float(self.reached),
+                self.success_radius,
+                SCALAR_NUMPY,
             )
         )
         within = distance < self.success_radius
         self.reached = self.reached or within
         self.hold_steps = self.hold_steps + 1 if within else 0
         self.steps += 1
-        terminated = not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel)))
+        terminated = not (np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
         truncated = self.steps >= self.episode_length and not terminated
         return obs, reward, terminated, truncated, self._info(distance)
 

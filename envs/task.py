@@ -130,12 +130,17 @@ def collision_flags(qpos, xp: ModuleType):
     Self: link 2 or the fingertip against the base column, the only non-adjacent pair that the
     joint limits leave possible (the fingertip cannot fold back onto link 1 within +-2.8 rad).
     """
-    elbow_pos, tip_pos = forward_kinematics(qpos, xp)
+    return collision_flags_at(*forward_kinematics(qpos, xp), xp)
+
+
+def collision_flags_at(elbow_pos, tip_pos, xp: ModuleType):
+    """``collision_flags`` from the elbow and fingertip positions (..., 3) that
+    ``forward_kinematics`` returned, for a caller that already has them."""
     lowest = xp.minimum(elbow_pos[..., 2], tip_pos[..., 2])
     ground = lowest < LINK_RADIUS + COLLISION_TOLERANCE
     gap = link2_base_distance(elbow_pos, tip_pos, xp)
     self_collision = gap < BASE_RADIUS + LINK_RADIUS + COLLISION_TOLERANCE
-    return ground.astype(qpos.dtype), self_collision.astype(qpos.dtype)
+    return ground.astype(elbow_pos.dtype), self_collision.astype(elbow_pos.dtype)
 
 
 def target_from_uniform(u, xp: ModuleType):
