@@ -5,6 +5,9 @@ An option set is a comma list of ``key=value`` (keys left out keep the model's o
     iter=N        solver iterations (1 removes MJX's solver while_loop, whose condition the
                   host reads back at every trip on a GPU)
     ls=N          line-search iterations
+    solver=S      constraint solver: newton (the arm's), cg (MJX's conjugate gradient: no
+                  Cholesky factorisation, so no cuSOLVER call per step) or pgs (classic only:
+                  MJX 3.17 has no PGS)
     off=A+B       MuJoCo disable flags to set: sensor, warmstart, contact, limit, eulerdamp
                   (contact and limit change the task: for a cost breakdown only)
     on=A+B        the same flags to clear
@@ -27,7 +30,12 @@ FLAGS = {
     "limit": mujoco.mjtDisableBit.mjDSBL_LIMIT,
     "eulerdamp": mujoco.mjtDisableBit.mjDSBL_EULERDAMP,
 }
-KEYS = ("iter", "ls", "off", "on", "unroll", "reset", "physics")
+SOLVERS = {
+    "newton": mujoco.mjtSolver.mjSOL_NEWTON,
+    "cg": mujoco.mjtSolver.mjSOL_CG,
+    "pgs": mujoco.mjtSolver.mjSOL_PGS,
+}
+KEYS = ("iter", "ls", "solver", "off", "on", "unroll", "reset", "physics")
 
 
 def parse_options(spec: str) -> dict:
@@ -38,6 +46,8 @@ def parse_options(spec: str) -> dict:
         if not sep or key not in KEYS:
             raise SystemExit(f"bad option {item!r}: expected key=value with key in {', '.join(KEYS)}")
         out[key] = value
+    if "solver" in out and out["solver"] not in SOLVERS:
+        raise SystemExit(f"unknown solver {out['solver']!r}: choose from {', '.join(SOLVERS)}")
     for key in ("off", "on"):
         for flag in filter(None, out.get(key, "").split("+")):
             if flag not in FLAGS:
@@ -49,6 +59,8 @@ def apply_options(model: mujoco.MjModel, opts: dict) -> mujoco.MjModel:
     """Sets the solver iterations and disable flags of ``opts`` on ``model`` (in place)."""
     model.opt.iterations = int(opts.get("iter", model.opt.iterations))
     model.opt.ls_iterations = int(opts.get("ls", model.opt.ls_iterations))
+    if "solver" in opts:
+        model.opt.solver = int(SOLVERS[opts["solver"]])
     for flag in filter(None, opts.get("off", "").split("+")):
         model.opt.disableflags |= int(FLAGS[flag])
     for flag in filter(None, opts.get("on", "").split("+")):
@@ -73,6 +85,8 @@ def make_env(opts: dict) -> envs.Reacher3D:
 
 
 def describe(model: mujoco.MjModel) -> str:
-    """``iterations=2 ls_iterations=4 disabled=warmstart+sensor`` for a model."""
+    """``iterations=2 ls_iterations=4 disabled=warmstart+sensor`` for a model (``solver=cg ...`` if not Newton)."""
     off = [name for name, bit in FLAGS.items() if model.opt.disableflags & int(bit)]
-    return f"iterations={model.opt.iterations} ls_iterations={model.opt.ls_iterations} disabled={'+'.join(off) or 'none'}"
+    solver = next(name for name, value in SOLVERS.items() if int(value) == int(model.opt.solver))
+    prefix = "" if solver == "newton" else f"solver={solver} "
+    return f"{prefix}iterations={model.opt.iterations} ls_iterations={model.opt.ls_iterations} disabled={'+'.join(off) or 'none'}"

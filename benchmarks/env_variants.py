@@ -6,6 +6,17 @@ benchmarks/env_throughput.py times it) with an option set of benchmarks/env_opti
 (solver iterations, disable flags, scan unrolling, the reset, physics alone), e.g.
 
     python benchmarks/env_variants.py --envs 256 65536 --variant "" --variant iter=1 --variant off=sensor
+    python benchmarks/env_variants.py --envs 256 4096 --variant "" --variant solver=cg --variant solver=cg,iter=3
+
+``solver=cg`` is MJX's conjugate-gradient solver in place of Newton's method: it needs no
+Cholesky factorisation of the constraint Hessian (a cuSOLVER call outside XLA's fusions on
+a GPU). Its accuracy on classic MuJoCo (the accuracy line, ``--options solver=cg``), 20
+episodes of 500 random-torque steps against MuJoCo's default options: 0.056 mm mean and
+4.5 mm worst fingertip gap with one iteration, against 0.163 / 9.1 mm for the arm's Newton
+solver (``python -c "import env_throughput as e, env_options as o, envs; m = o.apply_options(envs.load_model(),
+o.parse_options('solver=cg')); print(e.accuracy_gap(tuned=m))"`` in benchmarks/, CPU).
+MJX's Warp implementation (``mjx.put_model(..., impl='warp')``) needs the ``warp-lang`` and
+``mujoco-warp`` packages (mujoco-warp 3.17.0 matches mujoco 3.17); it is not a dependency.
 
 The accuracy of a solver option set against MuJoCo's defaults is benchmarks/env_throughput.py's
 accuracy line (classic MuJoCo on the CPU).
@@ -31,7 +42,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    variants = [(spec, parse_options(spec)) for spec in (args.variant or ["", "iter=1", "off=sensor"])]
+    variants = [(spec, parse_options(spec)) for spec in (args.variant or ["", "solver=cg", "off=sensor"])]
     jax.config.update("jax_default_matmul_precision", "highest")
     rows = []
     inputs_only = reacher3d._select
@@ -41,7 +52,7 @@ def main() -> None:
         env = make_env(v)
         for n in args.envs:
             r = time_mjx(env, n, args.steps, args.repeats, unroll=int(v.get("unroll", 1)))
-            r.update(variant=spec or "env as shipped", iterations=int(env.mj_model.opt.iterations),
+            r.update(variant=spec or "env as shipped", solver=int(env.mj_model.opt.solver), iterations=int(env.mj_model.opt.iterations),
                      ls_iterations=int(env.mj_model.opt.ls_iterations))
             rows.append(r)
             print(r, flush=True)

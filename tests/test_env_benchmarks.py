@@ -32,6 +32,25 @@ def test_option_sets_parse_apply_and_reject_bad_input(bench):
         env_options.parse_options("iterations=3")
     with pytest.raises(SystemExit, match="unknown disable flag"):
         env_options.parse_options("off=gravity")
+    cg = env_options.apply_options(env_options.envs.load_model(), env_options.parse_options("solver=cg,iter=2"))
+    assert cg.opt.solver == mujoco.mjtSolver.mjSOL_CG and cg.opt.iterations == 2
+    assert env_options.describe(cg).startswith("solver=cg iterations=2 ")
+    with pytest.raises(SystemExit, match="unknown solver"):
+        env_options.parse_options("solver=lbfgs")
+
+
+def test_cg_solver_option_steps_the_mjx_env(bench):
+    env_options, _ = bench
+    import jax
+    import numpy as np
+
+    env = env_options.make_env(env_options.parse_options("solver=cg"))
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    step = jax.jit(env.step)
+    for _ in range(5):
+        state = step(state, jax.numpy.array([1.0, -1.0, 0.5]))
+    assert int(env.model.opt.solver) == int(mujoco.mjtSolver.mjSOL_CG)
+    assert np.all(np.isfinite(np.asarray(state.obs))) and int(state.steps) == 5
 
 
 def test_profile_summary_counts_only_the_device_streams(bench, tmp_path):
