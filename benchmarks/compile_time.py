@@ -2,7 +2,8 @@
 """Compile time of the training programs (init, chunk, evaluation), per lever, cold and warm.
 
 A lever is a set of XLA flags and/or config options (``LEVERS`` below: the loops traced as
-scans instead of unrolled copies, XLA's autotuning levels, Triton GEMMs off). Each variant
+scans instead of unrolled copies, one shared trace of the env step, XLA's autotuning levels,
+Triton GEMMs off). Each variant
 runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache directory
 (cold), so that a flag this XLA does not know (it aborts the process) costs that variant
 only: its row says so. With ``--warm`` the same process is started a second time on the
@@ -45,6 +46,8 @@ LEVERS = {
     "delay_scan": ("", {"delay_loop": "scan"}),
     "time_scan": ("", {"time_loop": "scan"}),
     "loops_scan": ("", SCAN_LOOPS),
+    "shared_step": ("", {"share_env_step": True}),
+    "loops_scan_shared_step": ("", {**SCAN_LOOPS, "share_env_step": True}),
     "autotune_0": ("--xla_gpu_autotune_level=0", {}),
     "autotune_1": ("--xla_gpu_autotune_level=1", {}),
     "no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {}),

@@ -25,9 +25,10 @@ switch each piece on; their defaults keep this project's earlier behaviour bit f
 (``critic_layer_norm`` is ours: FastTD3 names layer norm as a variant for some tasks). The
 distributional critic is not implemented.
 
-Compile-time options (``delay_loop``, ``time_loop``) change how the program is traced, not
-what it computes: ``"scan"`` traces one copy of the loop body instead of one per iteration
-(tests/test_compile_options.py checks that both give the same numbers).
+Compile-time options (``delay_loop``, ``time_loop``, ``share_env_step``) change how the
+program is traced, not what it computes: ``"scan"`` traces one copy of the loop body instead
+of one per iteration, and a shared env step is traced once per process instead of once per
+program (tests/test_compile_options.py checks that the variants give the same numbers).
 """
 
 from __future__ import annotations
@@ -128,6 +129,8 @@ class TrainConfig:
     """The policy_delay critic updates of one actor-update block: 'unroll' (a traced copy each) or 'scan'."""
     time_loop: str = "unroll"
     """The SNN's T-timestep loop: 'unroll' (a traced copy per timestep) or 'scan' (one body)."""
+    share_env_step: bool = False
+    """Trace the env's step and reset once, as jitted calls shared by init, chunk and evaluation."""
     n_step: int = 1
     """Steps of the n-step return (1: one-step TD3); the sum stops at an episode's end."""
     exploration_noise_min: float = 0.0
@@ -185,7 +188,7 @@ class TrainConfig:
         else:
             if not widths or min(widths) < 1:
                 errors.append(f"critic_widths must be a comma list of positive integers, got {self.critic_widths!r}")
-        for name in ("critic_layer_norm", "obs_normalization"):
+        for name in ("critic_layer_norm", "obs_normalization", "share_env_step"):
             if not isinstance(getattr(self, name), bool):
                 errors.append(f"{name} must be true or false, got {getattr(self, name)!r}")
         if errors:

@@ -62,12 +62,32 @@ def _all_finite(tree) -> jax.Array:
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
 
 
+class SharedStepEnv:
+    """An env whose ``step`` and ``reset`` are jitted functions, traced once per input shape.
+
+    Under ``vmap`` the unbatched step is traced once, whatever the batch, so the chunk and
+    the evaluation (and the reset in init) reuse one trace of MJX's step instead of tracing
+    it again; XLA inlines the calls, so each program still compiles its own copy. Every other
+    attribute is the wrapped env's.
+    """
+
+    def __init__(self, env: Reacher3D):
+        self.wrapped = env
+        self.step = jax.jit(env.step)
+        self.reset = jax.jit(env.reset)
+
+    def __getattr__(self, name):
+        return getattr(self.wrapped, name)
+
+
 class Trainer:
     """Binds a config to the env and the TD3 learner; see the module docstring."""
 
     def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
         self.config = config
         self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius)
+        if config.share_env_step:
+            self.env = SharedStepEnv(self.env)
         precision = config.network_precision
         actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision,
                            time_loop=config.time_loop, obs_norm=config.obs_normalization)

@@ -70,3 +70,31 @@ def test_loop_options_are_checked():
         dataclasses.replace(TrainConfig(), time_loop="fori")
     with pytest.raises(ValueError, match="delay_loop"):
         TD3(make_actor("mlp", 8), TwinCritic(8), 2, 8, delay_loop="while")
+
+
+def test_shared_env_step_gives_the_same_chunk():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from conftest import tiny_config
+
+    from snntd3_jax.trainer import SharedStepEnv, make_train
+
+    results = []
+    for shared in (False, True):
+        config = tiny_config(share_env_step=shared, iters_per_chunk=6)
+        trainer = make_train(config)
+        assert isinstance(trainer.env, SharedStepEnv) == shared
+        hp = config.hyperparams()
+        state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+        state, metrics = jax.jit(trainer.chunk)(state, hp)
+        evaluation = jax.jit(lambda p: trainer.evaluate(p, jax.random.PRNGKey(1), hp))(state.learner.actor_params)
+        results.append((state, metrics, evaluation))
+    (a, ma, ea), (b, mb, eb) = results
+    assert trainer.env.episode_length == 20  # attributes pass through to the wrapped env
+    np.testing.assert_allclose(np.asarray(a.env_state.obs), np.asarray(b.env_state.obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.buffer.data.reward), np.asarray(b.buffer.data.reward), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(ma.critic_loss), float(mb.critic_loss), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(ea.final_distance), np.asarray(eb.final_distance), rtol=1e-5, atol=1e-7)
+    assert float(ma.critic_loss) > 0  # the learner ran in the chunk

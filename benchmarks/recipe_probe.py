@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""Time to 0.95 reached and held of a few training recipes, each a fresh ``train.py`` process.
+
+Each candidate is ``python train.py --stop-success 0.95 --time-budget-s B`` plus its own
+options (``CANDIDATES``: today's defaults, then the pieces of the FastTD3 recipe added one at
+a time; see snntd3_jax/config.py), run one after another, each with an empty compilation
+cache (``--cache cold``, the default: what a first run sees) or one cache shared by all
+(``--cache warm``: run the list twice to see warm starts). Per candidate and seed the JSON
+records the process's wall clock from start to exit, the compile time, the training and
+evaluation seconds, the env steps, and the first evaluation at which the lower of the
+reached and held rates was >= 0.95 (in-run wall clock and env steps then), read from the
+run's summary.json.
+
+    python benchmarks/recipe_probe.py --time-budget 60 --json recipe.json          # all candidates, seed 0
+    python benchmarks/recipe_probe.py --candidate default --candidate n3_1024 --seeds 0 1 2
+    python benchmarks/recipe_probe.py --list
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_MANY_ENVS = ["--num-envs", "1024", "--batch-size", "4096", "--updates-per-iter", "4", "--iters-per-chunk", "100", "--n-step", "3"]
+_NOISE = ["--exploration-noise-min", "0.001", "--exploration-noise-max", "0.4"]
+_CRITIC = ["--critic-widths", "512,512", "--critic-layer-norm", "true"]
+CANDIDATES = {
+    "default": ["--num-envs", "256"],  # the README's command
+    # 1,024 envs, 4x the batch, half the updates per iteration (16 replays per transition
+    # instead of 32), 3-step returns; chunks of 100 iterations keep evaluations ~0.4M steps apart
+    "n3_1024": _MANY_ENVS,
+    "n3_1024_noise": _MANY_ENVS + _NOISE,  # + per-env stds in [0.001, 0.4] (FastTD3's range)
+    "n3_1024_noise_ln512": _MANY_ENVS + _NOISE + _CRITIC,  # + a 512-wide layer-norm critic
+    "n3_1024_noise_ln512_norm": _MANY_ENVS + _NOISE + _CRITIC + ["--obs-normalization", "true"],
+}
+
+
+def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
+    run_dir = out / f"{name}_seed{seed}"
+    cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), "--stop-success", "0.95",
+           "--time-budget-s", str(budget), "--out", str(run_dir)]
+    env = dict(os.environ, SNNTD3_CACHE_DIR=str(cache_dir))
+    env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), os.environ.get("PYTHONPATH", "")) if x)
+    print(f"[{name} seed {seed}] {shlex.join(cmd[1:])}", flush=True)
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    row = {"candidate": name, "seed": seed, "options": options, "returncode": proc.returncode,
+           "process_wall_s": time.perf_counter() - start}
+    summary_path = run_dir / "summary.json"
+    if proc.returncode != 0 or not summary_path.is_file():
+        tail = [line for line in (proc.stderr or proc.stdout).strip().splitlines() if line.strip()]
+        row["error"] = tail[-1][:300] if tail else f"exit code {proc.returncode}"
+        return row
+    s = json.loads(summary_path.read_text())
+    first = s.get("first_success")
+    row.update(compile_s=s["compile_s"], train_s=s["train_s"], eval_s=s["eval_s"], run_wall_s=s["wall_s"],
+               env_steps=s["env_steps"], device=s["device"], last_eval=s["last_eval"],
+               reached_095=first is not None,
+               first_095_run_wall_s=first["wall_s"] if first else None,
+               first_095_env_steps=first["env_steps"] if first else None,
+               first_095_train_s=first["train_s"] if first else None)
+    return row
+
+
+def main(argv: list[str] | None = None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--candidate", action="append", default=None, metavar="NAME", help="repeatable; default: all")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0])
+    parser.add_argument("--time-budget", type=float, default=75.0, help="seconds of training per run (compile and evaluations excluded)")
+    parser.add_argument("--cache", choices=["cold", "warm"], default="cold")
+    parser.add_argument("--out", type=Path, default=None, help="run directories (default: a temporary folder)")
+    parser.add_argument("--extra", default="", help="train.py options added to every candidate, e.g. '--eval-episodes 500'")
+    parser.add_argument("--list", action="store_true")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, options in CANDIDATES.items():
+            print(f"{name}: {shlex.join(options)}")
+        return {}
+    names = args.candidate or list(CANDIDATES)
+    unknown = [n for n in names if n not in CANDIDATES]
+    if unknown:
+        parser.error(f"unknown candidate(s) {', '.join(unknown)}: choose from {', '.join(CANDIDATES)}")
+    out = args.out or Path(tempfile.mkdtemp(prefix="snntd3_recipe_"))
+    shared_cache = Path(tempfile.mkdtemp(prefix="snntd3_recipe_cache_"))
+    rows = []
+    for seed in args.seeds:
+        for name in names:
+            cache = shared_cache if args.cache == "warm" else Path(tempfile.mkdtemp(prefix=f"snntd3_cache_{name}_"))
+            row = run_one(name, CANDIDATES[name] + shlex.split(args.extra), seed, args.time_budget, out, cache)
+            row["cache"] = args.cache
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            if args.json:  # written as it goes: a run cut short keeps the finished rows
+                Path(args.json).write_text(json.dumps({"time_budget_s": args.time_budget, "rows": rows}, indent=2))
+    print("\n| candidate | seed | process wall s | compile s | train s | env steps | 0.95 at (run wall s) | 0.95 at env steps | last eval reached / held |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if "error" in r:
+            print(f"| {r['candidate']} | {r['seed']} | {r['process_wall_s']:.0f} | {r['error']} | | | | | |")
+            continue
+        last = r["last_eval"] or {}
+        at = f"{r['first_095_run_wall_s']:.0f}" if r["reached_095"] else "not reached"
+        steps = f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else ""
+        print(f"| {r['candidate']} | {r['seed']} | {r['process_wall_s']:.0f} | {r['compile_s']:.0f} | {r['train_s']:.0f} | "
+              f"{r['env_steps'] / 1e6:.2f}M | {at} | {steps} | {last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f} |")
+    result = {"time_budget_s": args.time_budget, "rows": rows}
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2))
+    return result
+
+
+if __name__ == "__main__":
+    main()
