@@ -51,7 +51,7 @@ LEVERS = {
     "autotune_0": ("--xla_gpu_autotune_level=0", {}),
     "autotune_1": ("--xla_gpu_autotune_level=1", {}),
     "no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {}),
-    "loops_scan_autotune_0": ("--xla_gpu_autotune_level=0", SCAN_LOOPS),
+    "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
 }
 PROGRAMS = ("init", "chunk", "evaluate")
 
