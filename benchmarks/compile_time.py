@@ -18,7 +18,9 @@ the sum. Beside the compile figures each process times the compiled chunk (media
 faster but runs slower is visible: the table's run-time cost is against the first variant.
 
 With ``--concurrent`` the variants compile at the same time (one process each, enough cores
-on a GPU host); their timed calls still run one at a time (a file lock).
+on a GPU host, no memory preallocation); their timed calls still run one at a time (a file
+lock), but XLA's autotuning, which times kernels on the GPU while compiling, then shares
+the GPU: compare such compile figures with each other, not with sequential ones.
 
     python benchmarks/compile_time.py --lever all --warm --json compile.json             # a GPU host
     python benchmarks/compile_time.py --lever default --lever loops_scan \\
@@ -131,6 +133,8 @@ def spawn(name: str, flags: str, overrides: dict, cache_dir: str, lock: str, arg
     env["XLA_FLAGS"] = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), flags) if x)
     root = str(Path(__file__).resolve().parents[1])  # the checkout's code, not another installed copy
     env["PYTHONPATH"] = os.pathsep.join(x for x in (root, os.environ.get("PYTHONPATH", "")) if x)
+    if args.concurrent:  # several processes on one GPU: none may take JAX's default 75% of its memory
+        env.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     cmd = [sys.executable, __file__, "--worker", "--name", name, "--cache-dir", cache_dir, "--lock", lock,
            "--num-envs", str(args.num_envs), "--actor", args.actor, "--repeats", str(args.repeats),
            "--overrides", json.dumps(overrides)]
