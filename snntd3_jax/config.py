@@ -16,14 +16,15 @@ were chosen, not tuned: benchmarks/RESULTS.md section 2 has the runs made with t
 else was tried.
 
 Options from the recipe of massively parallel TD3, FastTD3 (Seo, Sferrazza, Geng, Nauman,
-Yin, Abbeel, arXiv 2505.22642, 2025; values from its reference code's hyperparameters): many
-envs (1,024 to 4,096) with large batches (32,768) and few gradient updates per env step (2),
-n-step returns (3 on several tasks, 1 by default), per-env exploration noise stds drawn from
-[0.001, 0.4] and redrawn when an episode ends, a wider critic (1024 -> 512 -> 256 units, 3
-layers), observation normalisation, a distributional (C51-style) critic. The options below
-switch each piece on; their defaults keep this project's earlier behaviour bit for bit
-(``critic_layer_norm`` is ours: FastTD3 names layer norm as a variant for some tasks). The
-distributional critic is not implemented.
+Yin, Abbeel, arXiv 2505.22642, 2025; values from fast_td3/hyperparams.py and fast_td3.py of
+github.com/younggyoseo/FastTD3): many parallel envs (1,024 on MuJoCo Playground, 4,096 on
+IsaacLab), large batches (32,768), few gradient updates per iteration (2), n-step returns (3 on several tasks, 1 by default),
+per-env exploration noise stds drawn uniformly from [0.001, 0.4] and redrawn for an env
+whose episode ended, a wider critic (1024 -> 512 -> 256 units), observation normalisation,
+and a distributional critic (101 atoms). The options below switch on each piece but the
+last (not implemented); their defaults keep this project's earlier behaviour bit for bit.
+Layer norm in the critic (``critic_layer_norm``) is not in FastTD3's defaults; its code
+notes that it sometimes helped on DeepMind Control tasks.
 
 Compile-time options (``delay_loop``, ``time_loop``, ``share_env_step``) change how the
 program is traced, not what it computes: ``"scan"`` traces one copy of the loop body instead
