@@ -18,9 +18,9 @@ else was tried.
 Options from the recipe of massively parallel TD3, FastTD3 (Seo, Sferrazza, Geng, Nauman,
 Yin, Abbeel, arXiv 2505.22642, 2025; values from fast_td3/hyperparams.py and fast_td3.py of
 github.com/younggyoseo/FastTD3): many parallel envs (1,024 on MuJoCo Playground, 4,096 on
-IsaacLab), large batches (32,768), few gradient updates per iteration (2), n-step returns (3 on several tasks, 1 by default),
-per-env exploration noise stds drawn uniformly from [0.001, 0.4] and redrawn for an env
-whose episode ended, a wider critic (1024 -> 512 -> 256 units), observation normalisation,
+IsaacLab), large batches (32,768), few gradient updates per iteration (2), n-step returns
+(3 on several tasks, 1 by default), per-env exploration noise stds drawn uniformly from
+[0.001, 0.4] and redrawn for an env whose episode ended, a wider critic (1024 -> 512 -> 256 units), observation normalisation,
 and a distributional critic (101 atoms). The options below switch on each piece but the
 last (not implemented); their defaults keep this project's earlier behaviour bit for bit.
 Layer norm in the critic (``critic_layer_norm``) is not in FastTD3's defaults; its code
