@@ -16,18 +16,20 @@ were chosen, not tuned: benchmarks/RESULTS.md section 4 has the runs made with t
 else was tried.
 
 Options from the recipe of massively parallel TD3, FastTD3 (Seo, Sferrazza, Geng, Nauman,
-Yin, Abbeel, arXiv 2505.22642, 2025; values from its reference code's hyperparameters): many
-envs (1,024 to 4,096) with large batches (32,768) and few gradient updates per env step (2),
-n-step returns (3 on several tasks, 1 by default), per-env exploration noise stds drawn from
-[0.001, 0.4] and redrawn when an episode ends, a wider critic (1024 -> 512 -> 256 units, 3
-layers), observation normalisation, a distributional (C51-style) critic. The options below
-switch each piece on; their defaults keep this project's earlier behaviour bit for bit
-(``critic_layer_norm`` is ours: FastTD3 names layer norm as a variant for some tasks). The
-distributional critic is not implemented.
+Yin, Abbeel, arXiv 2505.22642, 2025; values from fast_td3/hyperparams.py and fast_td3.py of
+github.com/younggyoseo/FastTD3): many parallel envs (1,024 on MuJoCo Playground, 4,096 on
+IsaacLab), large batches (32,768), few gradient updates per iteration (2), n-step returns
+(3 on several tasks, 1 by default), per-env exploration noise stds drawn uniformly from
+[0.001, 0.4] and redrawn for an env whose episode ended, a wider critic (1024 -> 512 -> 256 units), observation normalisation,
+and a distributional critic (101 atoms). The options below switch on each piece but the
+last (not implemented); their defaults keep this project's earlier behaviour bit for bit.
+Layer norm in the critic (``critic_layer_norm``) is not in FastTD3's defaults; its code
+notes that it sometimes helped on DeepMind Control tasks.
 
-Compile-time options (``delay_loop``, ``time_loop``) change how the program is traced, not
-what it computes: ``"scan"`` traces one copy of the loop body instead of one per iteration
-(tests/test_compile_options.py checks that both give the same numbers).
+Compile-time options (``delay_loop``, ``time_loop``, ``share_env_step``) change how the
+program is traced, not what it computes: ``"scan"`` traces one copy of the loop body instead
+of one per iteration, and a shared env step is traced once per process instead of once per
+program (tests/test_compile_options.py checks that the variants give the same numbers).
 """
 
 from __future__ import annotations
@@ -128,6 +130,8 @@ class TrainConfig:
     """The policy_delay critic updates of one actor-update block: 'unroll' (a traced copy each) or 'scan'."""
     time_loop: str = "unroll"
     """The SNN's T-timestep loop: 'unroll' (a traced copy per timestep) or 'scan' (one body)."""
+    share_env_step: bool = False
+    """Trace the env's step and reset once, as jitted calls shared by init, chunk and evaluation."""
     n_step: int = 1
     """Steps of the n-step return (1: one-step TD3); the sum stops at an episode's end."""
     exploration_noise_min: float = 0.0
@@ -185,7 +189,7 @@ class TrainConfig:
         else:
             if not widths or min(widths) < 1:
                 errors.append(f"critic_widths must be a comma list of positive integers, got {self.critic_widths!r}")
-        for name in ("critic_layer_norm", "obs_normalization"):
+        for name in ("critic_layer_norm", "obs_normalization", "share_env_step"):
             if not isinstance(getattr(self, name), bool):
                 errors.append(f"{name} must be true or false, got {getattr(self, name)!r}")
         if errors:

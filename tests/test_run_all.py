@@ -62,7 +62,7 @@ def test_learner_tables_carry_the_stored_numbers(run_all, stored):
     assert _cells(_row(tp, "SAN")) == ["SAN", "256", "76.5k", "2,392", "21.2 s"]
     assert _cells(_row(tp, "MLP")) == ["MLP", "1,024", "322k", "2,516", "19.8 s"]
     comp = run_all.render_block("compile", stored["compile"])
-    assert "| default | warm | 0.2 | 7.7 | 0.6 | 8.6 s | 0.121 s | 99.3k |" in comp
+    assert "| default | warm | - | 0.2 | 7.7 | 0.6 | 8.6 s | 0.121 s | +0.0% | 99.3k |" in comp
     assert "| no_autotune | cold | exit code 1 |" in comp
     scan = run_all.render_block("scan", stored["scan"])
     # no stored ratio: time(16) / time(1) from the chunk times
