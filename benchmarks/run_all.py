@@ -14,6 +14,8 @@ writing JSON into ``--out``; the tables are rendered from those files into
     baseline    benchmarks/sb3_baseline.py (SB3 TD3 on classic MuJoCo) under a wall-clock budget
     exec        benchmarks/exec_time.py (SAN per action: numpy, JAX CPU, JAX GPU)
     scan        benchmarks/scan_scaling.py (1, 16, 64 members)
+    peers       benchmarks/peers.py (SAN, MLP, Brax PPO, Brax SAC to 0.95 under one wall-clock budget each);
+                only when named in --stages, since it takes 40 minutes or more (needs the brax extra)
 
 Stages may run on different calls (``--stages``); ``--render-only`` re-renders what ``--out``
 holds. On a GPU host with the dependencies installed:
@@ -40,6 +42,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 STAGES = ["env", "throughput", "compile", "success", "mlp", "evaluate", "baseline", "exec", "scan"]
+OPT_IN_STAGES = ["peers"]  # run only when named
 EVAL_SEED = 12345
 STAGE_TIMEOUT = {"s": None}  # set from --stage-timeout-s  # fresh targets: no training seed or tuning run used it
 
@@ -152,6 +155,12 @@ def stage_scan(args, out: Path) -> None:
              "--json", out / "scan.json"), out, "scan")
 
 
+def stage_peers(args, out: Path) -> None:
+    _run(_py("benchmarks/peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
+             *(["--sweep"] if args.peers_sweep else []), "--json", out / "peers.json", "--plot", out / "peers.png"),
+         out, "peers")
+
+
 # -- rendering -----------------------------------------------------------------------------
 def _success_rows(out: Path) -> list[dict]:
     rows = []
@@ -254,6 +263,13 @@ def render(out: Path) -> str:
         lines += [f"| {r['members']} | {r['chunk_s']:.3f} | {r['chunk_s'] / one:.2f} | {r['memory_per_member_mib']:.0f} | "
                   f"{r['compile_s']:.1f} |" for r in scan["rows"]]
         lines.append("")
+    peers = _load(out / "peers.json")
+    if peers:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from peers import render_markdown
+
+        lines += ["### Peers: time to 0.95 under one wall-clock budget", "", render_markdown(peers),
+                  "Held rate against wall-clock: `peers.png`.", ""]
     return "\n".join(lines)
 
 
@@ -277,7 +293,7 @@ def _machine() -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="folder for the JSON files, logs and runs")
-    parser.add_argument("--stages", nargs="+", default=STAGES, choices=STAGES)
+    parser.add_argument("--stages", nargs="+", default=STAGES, choices=STAGES + OPT_IN_STAGES)
     parser.add_argument("--render-only", action="store_true")
     parser.add_argument("--num-envs", type=int, default=256)
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3], help="fresh seeds (0 was the tuning seed)")
@@ -292,6 +308,9 @@ def main() -> None:
     parser.add_argument("--scan-members", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--scan-precision", default="highest", choices=["highest", "high", "default"],
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
+    parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
+    parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
+    parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     parser.add_argument("--stage-timeout-s", type=float, default=None, help="kill any one command after this long")
     args = parser.parse_args()
     STAGE_TIMEOUT["s"] = args.stage_timeout_s
