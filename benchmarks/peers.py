@@ -223,10 +223,9 @@ def run_brax_ppo(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]
     settings = dict(PPO_PUBLISHED, **(PPO_SMOKE if smoke else {}), **overrides)
     per_training_step = settings["batch_size"] * settings["unroll_length"] * settings["num_minibatches"]
     cap = 10**6 * per_training_step  # never reached: training ends by _Stop
-    score, steps = _brax_scoring(scorer), {"n": 0}
+    score = _brax_scoring(scorer)
 
     def policy_params_fn(current_step, make_policy, params):
-        steps["n"] = int(current_step)
         if current_step > 0 and scorer.due() and scorer.record(lambda: score(make_policy, params), int(current_step)):
             raise _Stop
 
