@@ -215,6 +215,12 @@ def run_scan(args, out: Path) -> None:
              "--json", out / f"{name}.json"), out, name)
 
 
+def run_peers(args, out: Path) -> None:
+    _run(_py("benchmarks/peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
+             *(["--sweep"] if args.peers_sweep else []), "--json", out / "peers.json", "--plot", out / "peers.png"),
+         out, "peers")
+
+
 def run_broad(args, out: Path) -> None:
     if args.broad_dir is None or not Path(args.broad_dir).is_dir():
         print(f"  broad: skipped, no folder of BROAD trials (--broad-dir {args.broad_dir or 'DIR'})", flush=True)
@@ -477,6 +483,7 @@ class Stage:
     views: dict = dataclasses.field(default_factory=dict)
     headline: Callable | None = None
     output: str | Callable | None = None  # the file stem it writes (default: its name), or a function of the args
+    opt_in: bool = False  # runs only when named in --stages (it takes long)
 
 
 STAGES: dict[str, Stage] = {
@@ -508,6 +515,8 @@ STAGES: dict[str, Stage] = {
     "imu": Stage("evaluate.py --imu synthetic: the released SAN following an IMU stream",
                  runs("evaluate.py", "--checkpoint", CHECKPOINT, "--imu", "synthetic", "--json", "{json}", name="imu"), render_imu,
                  headline=headline_imu),
+    "peers": Stage("peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
+                   "only when named)", run_peers, "peers:render_markdown", opt_in=True),
     "broad": Stage("imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
                    "imu_broad:render_markdown", headline=headline_broad),
 }
@@ -678,8 +687,9 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.format(stages=listing),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=None, help="folder for the JSON files, logs and runs")
-    parser.add_argument("--stages", nargs="+", default=list(STAGES), metavar="STAGE",
-                        help=f"any of: {', '.join(STAGES)} (default: all)")
+    parser.add_argument("--stages", nargs="+", default=[n for n, s in STAGES.items() if not s.opt_in], metavar="STAGE",
+                        help=f"any of: {', '.join(STAGES)} (default: all but "
+                             f"{', '.join(n for n, s in STAGES.items() if s.opt_in)})")
     parser.add_argument("--render-only", action="store_true", help="run nothing; render what --out holds")
     parser.add_argument("--update-results", action="store_true",
                         help="copy the new files into benchmarks/results/ and re-render benchmarks/RESULTS.md")
@@ -696,6 +706,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scan-members", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--scan-precision", default="highest", choices=["highest", "high", "default"],
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
+    parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
+    parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
+    parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     parser.add_argument("--broad-dir", default=None,
                         help="broad stage: a folder of BROAD .hdf5 trials (Laidig et al. 2021; the stage is skipped without it)")
     parser.add_argument("--stage-timeout-s", type=float, default=None, help="kill any one command after this long")

@@ -279,3 +279,16 @@ def test_success_runs_add_up_over_commands(run_all, tmp_path, monkeypatch):
     assert data["meta"]["reproduce"] == ("python benchmarks/run_all.py --out DIR --stages success --seeds 1 && "
                                          "python benchmarks/run_all.py --out DIR --stages success --seeds 2")
     assert "median wall-clock 9.5 s" in (out / "results.md").read_text()
+
+
+def test_peers_table_carries_the_stored_numbers(run_all, stored):
+    """The peers stage renders through benchmarks/peers.py: time to 0.95 and the ratio to our SAN."""
+    text = run_all.render_block("peers", stored["peers"])
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert "**50 s** to 0.95" in rows["snntd3_jax SAN (TD3)"]
+    assert "2.00x" in rows["Brax PPO"] and "learning_rate=0.0003" in rows["Brax PPO"]
+
+
+def test_peers_runs_only_when_named(run_all):
+    assert run_all.STAGES["peers"].opt_in
+    assert "peers" not in run_all._parser().parse_args(["--out", "x"]).stages
