@@ -101,6 +101,9 @@ def check_exportable(config: TrainConfig) -> None:
             f"reset {config.reset!r} cannot be expressed in NIR (its IF/LIF reset the membrane to v_reset); "
             "export a checkpoint trained with reset 'zero'"
         )
+    if config.obs_normalization:
+        raise ExportError("a policy trained with obs_normalization normalises its input by running statistics, which "
+                          "this export does not write as NIR nodes; export a policy trained without it")
     if not 0.0 <= config.leak <= 1.0:
         raise ExportError(f"leak must lie in [0, 1] to be a NIR IF or LIF node, got {config.leak}")
 

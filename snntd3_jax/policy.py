@@ -25,6 +25,7 @@ from snntd3_jax.checkpoint import (
 )
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.networks import make_actor
+from snntd3_jax import normalization
 from snntd3_jax.spiking import NeuronParams
 
 
@@ -37,7 +38,8 @@ class Policy:
 
     def __post_init__(self):
         c = self.config
-        self.module = make_actor(c.actor, c.hidden, c.timesteps, c.reset, c.network_precision)
+        self.module = make_actor(c.actor, c.hidden, c.timesteps, c.reset, c.network_precision,
+                                 obs_norm=c.obs_normalization)
         self.neuron = NeuronParams(
             threshold=jnp.float32(self.config.threshold),
             surrogate_beta=jnp.float32(self.config.surrogate_beta),
@@ -66,6 +68,10 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
     is no leak. Accepts obs (18,) or (n, 18).
     """
     p = params["params"]
+    stats = params.get(normalization.COLLECTION) if hasattr(params, "get") else None
+    if stats is not None:  # the running statistics the actor normalises its input with (TrainConfig.obs_normalization)
+        norm_mean = np.asarray(stats["mean"], np.float32)
+        norm_std = np.maximum(np.sqrt(np.asarray(stats["var"], np.float32)), np.float32(normalization.STD_FLOOR))
     w = {name: (np.asarray(p[name]["kernel"], np.float32), np.asarray(p[name]["bias"], np.float32)) for name in ("fc1", "fc2", "fc3")}
     (w1, b1), (w2, b2), (w3, b3) = w["fc1"], w["fc2"], w["fc3"]
     threshold, leak, steps = np.float32(config.threshold), np.float32(config.leak), config.timesteps
@@ -73,6 +79,8 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
 
     def encode(obs):
         obs = np.asarray(obs, np.float32)
+        if stats is not None:
+            obs = np.clip((obs - norm_mean) / norm_std, -normalization.CLIP, normalization.CLIP)
         return np.concatenate([np.maximum(obs, 0), np.maximum(-obs, 0)], axis=-1)
 
     def if_step(membrane, current):
@@ -109,7 +117,7 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
 
 def template_params(config: TrainConfig):
     """Parameters of the right shapes for ``config`` (a restore target)."""
-    module = make_actor(config.actor, config.hidden, config.timesteps, config.reset)
+    module = make_actor(config.actor, config.hidden, config.timesteps, config.reset, obs_norm=config.obs_normalization)
     return module.init(jax.random.PRNGKey(0), jnp.zeros((1, 18), jnp.float32), NeuronParams.default())
 
 
