@@ -22,7 +22,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
@@ -33,6 +32,7 @@ import mujoco
 import numpy as np
 
 import envs  # noqa: F401  (registers Reacher3D-v0)
+from _tables import fixed, markdown_table, ratio, show_and_save
 
 ENV_IDS = ("Reacher3D-v0", "Reacher-v5")
 
@@ -122,6 +122,35 @@ def measure(rounds: int, steps: int, seed: int = 0, layers: Sequence[str] | None
     }
 
 
+LAYERS = {
+    "mj_step": "one `mj_step` call (physics alone; Reacher-v5 makes 2 per step)",
+    "raw": "`env.unwrapped.step` (physics, observation, reward)",
+    "gym.make": "through `gymnasium.make`'s wrappers",
+    "sb3": "as SB3's TD3 steps it (`Monitor` in a one-env `DummyVecEnv`)",
+}
+
+
+def render_markdown(data: dict) -> str:
+    """Microseconds per step of each layer on both envs (median of the rounds) and their ratio."""
+    by_key = {(r["env"], r["layer"]): r["us_per_step_median"] for r in data["rows"]}
+    ours, theirs = ENV_IDS
+    rows = []
+    for layer in data["layers"]:
+        a, b = by_key.get((ours, layer)), by_key.get((theirs, layer))
+        rows.append([LAYERS.get(layer, layer), fixed(a, ".1f", " us"), fixed(b, ".1f", " us"),
+                     None if a is None or not b else ratio(a / b)])
+    table = markdown_table(["layer", f"`{ours}`", f"`{theirs}`", "ratio"], rows, "lrrr")
+    note = (f"Median over {data['rounds']} interleaved round{'s' * (data['rounds'] != 1)} of "
+            f"{data['steps_per_round']:,} steps per layer and env, random actions, resets not timed"
+            + (" (except inside SB3's `DummyVecEnv`)" if "sb3" in data["layers"] else ""))
+    versions = data.get("versions") or {}
+    if versions:
+        note += "; " + ", ".join(f"{k} {v}" for k, v in versions.items())
+    if not data.get("sb3_installed", True):
+        note += "; stable-baselines3 not installed, so no SB3 layer"
+    return f"{table}\n\n{note}."
+
+
 def main(argv: Sequence[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=7, help="interleaved rounds (7)")
@@ -136,16 +165,7 @@ def main(argv: Sequence[str] | None = None) -> dict:
     except Exception as err:  # gymnasium's MuJoCo envs need its mujoco extra (imageio)
         p.exit(2, f"error: gymnasium's Reacher-v5 is unavailable ({type(err).__name__}: {err}); pip install 'gymnasium[mujoco]'\n")
     result = measure(args.rounds, args.steps, args.seed)
-    by_key = {(r["env"], r["layer"]): r["us_per_step_median"] for r in result["rows"]}
-    print(f"{'layer':<10}" + "".join(f"{e:>16}" for e in ENV_IDS) + "   (us per step, median of rounds)")
-    for layer in result["layers"]:
-        print(f"{layer:<10}" + "".join(f"{by_key[(e, layer)]:16.1f}" for e in ENV_IDS))
-    if not result["sb3_installed"]:
-        print("(stable-baselines3 not installed: no 'sb3' layer)")
-    if args.json:
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump(result, f, indent=2)
+    show_and_save(result, render_markdown, args.json)
     return result
 
 

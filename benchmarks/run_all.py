@@ -221,6 +221,11 @@ def run_peers(args, out: Path) -> None:
          out, "peers")
 
 
+def run_sim2sim(args, out: Path) -> None:
+    _run(_py("benchmarks/sim2sim.py", "--checkpoint", args.sim2sim_checkpoint, "--episodes", 1000, "--seed", 777,
+             "--json", out / "sim2sim.json"), out, "sim2sim")
+
+
 def run_broad(args, out: Path) -> None:
     if args.broad_dir is None or not Path(args.broad_dir).is_dir():
         print(f"  broad: skipped, no folder of BROAD trials (--broad-dir {args.broad_dir or 'DIR'})", flush=True)
@@ -457,6 +462,12 @@ def headline_imu(data: dict) -> list[tuple]:
     return [(f"IMU replay, {data['trials']} holds: success at 5 mm", f"{data['success_rate']:.2f}", "-", "-")]
 
 
+def headline_sim2sim(data: dict) -> list[tuple]:
+    m, c, a = data["mjx"], data["classic"], data["agreement"]
+    return [(f"sim-to-sim, {data['episodes']:,} identical episodes: held on MJX / classic MuJoCo, same held outcome",
+             f"{m['held_rate']:.3f} / {c['held_rate']:.3f}, same in {a['held_same_rate']:.3f}", "-", "-")]
+
+
 def headline_broad(data: dict) -> list[tuple]:
     means = data["decimations"].get("point", next(iter(data["decimations"].values())))["mean"]
     ref = f" (VQF {means['vqf']:.2f})" if "vqf" in means else ""
@@ -504,6 +515,9 @@ STAGES: dict[str, Stage] = {
                       output="success"),
     "baseline": Stage("sb3_baseline.py: SB3 TD3 on classic MuJoCo, CPU (extra: baseline)", run_baseline,
                       "sb3_baseline:render_markdown", headline=headline_baseline),
+    "classic_step": Stage("classic_step.py: us per step, classic Reacher3D-v0 and gymnasium's Reacher-v5 "
+                          "(gymnasium[mujoco]; SB3 layer: extra baseline)",
+                          runs("benchmarks/classic_step.py", "--json", "{json}"), "classic_step:render_markdown"),
     "exec": Stage("exec_time.py: SAN per action at batch 1 (numpy, JAX CPU, JAX GPU)",
                   runs("benchmarks/exec_time.py", "--json", "{json}", name="exec"),
                   "exec_time:render_markdown", headline=headline_exec),
@@ -515,6 +529,8 @@ STAGES: dict[str, Stage] = {
     "imu": Stage("evaluate.py --imu synthetic: the released SAN following an IMU stream",
                  runs("evaluate.py", "--checkpoint", CHECKPOINT, "--imu", "synthetic", "--json", "{json}", name="imu"), render_imu,
                  headline=headline_imu),
+    "sim2sim": Stage("sim2sim.py: the released SAN on MJX and classic MuJoCo, 1,000 identical episodes "
+                     "(--sim2sim-checkpoint)", run_sim2sim, "sim2sim:render_markdown", headline=headline_sim2sim),
     "peers": Stage("peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
                    "only when named)", run_peers, "peers:render_markdown", opt_in=True),
     "broad": Stage("imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
@@ -709,6 +725,7 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
+    parser.add_argument("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     parser.add_argument("--broad-dir", default=None,
                         help="broad stage: a folder of BROAD .hdf5 trials (Laidig et al. 2021; the stage is skipped without it)")
     parser.add_argument("--stage-timeout-s", type=float, default=None, help="kill any one command after this long")

@@ -3,7 +3,8 @@
 
 Each episode's start pose and target are drawn once from ``--seed``; both backends run it
 under the same deterministic policy (see ``snntd3_jax.sim2sim``). Prints the reached and held
-rates on each backend, their per-episode agreement, and how far the observations drift apart.
+rates on each backend, their per-episode agreement, and how far the observations drift apart;
+``--json`` keeps those figures and each episode's reached / held flags (no observations).
 
     python benchmarks/sim2sim.py --checkpoint checkpoints/reacher3d_snn --episodes 1000 --seed 777 --json out.json
 """
@@ -11,11 +12,12 @@ rates on each backend, their per-episode agreement, and how far the observations
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 import time
 from pathlib import Path
+
+from _tables import fixed, markdown_table, sci, show_and_save
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -56,48 +58,52 @@ def main(argv: list[str] | None = None) -> int:
         "wall_s": time.perf_counter() - start,
         "device": jax.devices()[0].device_kind,
         "host": platform.node(),
-        "per_episode": {
-            "start_qpos": result.start_qpos.tolist(),
-            "target": result.target.tolist(),
-            **{
-                f"{name}_{field}": getattr(run, field).tolist()
-                for name, run in (("mjx", result.mjx), ("classic", result.classic))
-                for field in ("reached", "held", "final_distance")
-            },
-        },
+        "per_episode": episode_flags(result),
     }
-    print_table(summary)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(summary, indent=2) + "\n")
+    show_and_save(summary, render_markdown, args.json)
     return 0
 
 
-def print_table(s: dict) -> None:
+def episode_flags(result) -> dict:
+    """Each episode's reached and held on both backends, one character an episode ("1" or "0")."""
+    return {f"{name}_{field}": "".join("1" if x else "0" for x in getattr(run, field))
+            for name, run in (("mjx", result.mjx), ("classic", result.classic)) for field in ("reached", "held")}
+
+
+def render_markdown(s: dict) -> str:
+    """Rates per backend, the per-episode agreement on reached and held, and how far the runs drift apart."""
     m, c, a = s["mjx"], s["classic"], s["agreement"]
-    print(f"{s['episodes']} episodes (seed {s['seed']}, {s['episode_length']} steps, radius {1e3 * s['success_radius_m']:g} mm), "
-          f"the same starts and targets on both backends")
-    print(f"{'':<22}{'MJX':>10}{'classic':>10}")
-    print(f"{'reached rate':<22}{m['reached_rate']:>10.3f}{c['reached_rate']:>10.3f}")
-    print(f"{'held rate':<22}{m['held_rate']:>10.3f}{c['held_rate']:>10.3f}")
-    print(f"{'median final dist mm':<22}{m['final_distance_mm_median']:>10.2f}{c['final_distance_mm_median']:>10.2f}")
-    print(f"{'failed (non-finite)':<22}{m['failed_episodes']:>10d}{c['failed_episodes']:>10d}")
-    print(f"{'agreement':<22}{'both':>8}{'only MJX':>10}{'only cl.':>10}{'neither':>9}{'same':>8}")
-    for field in ("reached", "held"):
-        t = a[field]
-        print(f"{field:<22}{t['both']:>8}{t['only_mjx']:>10}{t['only_classic']:>10}{t['neither']:>9}{a[field + '_same_rate']:>8.3f}")
-    g = s["final_distance_gap_mm"]
-    print(f"final distance |MJX - classic|: median {g['median']:.4f} mm, p95 {g['p95']:.4f} mm, max {g['max']:.3f} mm")
-    d = s["observation_divergence"]
-    print("observation divergence (max |difference| over the 15 continuous values; 0.01 = 0.5 mm of fingertip offset):")
-    print("  " + ", ".join(f"step {k}: median {v['median']:.1e}, max {v['max']:.1e}" for k, v in d["by_step"].items()))
+    head = (f"{s['episodes']:,} episodes (seed {s['seed']}, {s['episode_length']} steps, "
+            f"radius {1e3 * s['success_radius_m']:g} mm), the same starts and targets on both backends:")
+    rates = markdown_table(["", "MJX", "classic MuJoCo"], [
+        ["reached rate", f"{m['reached_rate']:.3f}", f"{c['reached_rate']:.3f}"],
+        ["held rate", f"{m['held_rate']:.3f}", f"{c['held_rate']:.3f}"],
+        ["median final distance", fixed(m["final_distance_mm_median"], ".2f", " mm"),
+         fixed(c["final_distance_mm_median"], ".2f", " mm")],
+        ["failed (non-finite physics)", str(m["failed_episodes"]), str(c["failed_episodes"])],
+    ], "lrr")
+    agree = markdown_table(["episodes", "both", "only MJX", "only classic", "neither", "same outcome"], [
+        [field, *(f"{a[field][k]:,}" for k in ("both", "only_mjx", "only_classic", "neither")),
+         f"{a[field + '_same_rate']:.3f}"] for field in ("reached", "held")], "lrrrrr")
+    g, d = s["final_distance_gap_mm"], s["observation_divergence"]
+    gap = (f"Gap between the two runs' final distances, per episode: median {g['median']:.4f} mm, "
+           f"p95 {g['p95']:.4f} mm, max {g['max']:.3f} mm.")
+    by_step = markdown_table(["step", "median", "p95", "max"], [
+        [k, sci(v["median"]), sci(v["p95"]), sci(v["max"])] for k, v in d["by_step"].items()], "rrrr")
+    groups = markdown_table(["observed values", "median", "p95", "max"], [
+        [f"`{k}`", sci(v["median"]), sci(v["p95"]), sci(v["max"])] for k, v in d["episode_max_by_group"].items()],
+        "lrrr")
     first = d["first_step_apart_by_0.01_median"]
-    print(f"  episodes apart by > 0.01 at some step: {d['episodes_apart_by_0.01']}"
-          + ("" if first is None else f" (median first step {first:.0f})"))
-    print("  each episode's largest difference, median / p95 / max over episodes: " + "; ".join(
-        f"{k} {v['median']:.1e} / {v['p95']:.1e} / {v['max']:.1e}" for k, v in d["episode_max_by_group"].items()))
-    print(f"  steps with a 0/1 flag differing: {100 * d['flag_mismatch_step_rate']:.3f}% "
-          f"(in {d['episodes_with_a_flag_mismatch']} episodes)")
+    apart = (f"Episodes whose runs differ by more than 0.01 (0.5 mm of fingertip offset) at some step: "
+             f"{d['episodes_apart_by_0.01']:,}" + ("" if first is None else f" (median first step {first:.0f})")
+             + f"; steps with a 0/1 flag (ground, self-collision, within the radius) differing: "
+             f"{100 * d['flag_mismatch_step_rate']:.3f}% (in {d['episodes_with_a_flag_mismatch']:,} episodes).")
+    return "\n\n".join([
+        head, rates, agree, gap,
+        "Observation divergence at a step: the largest absolute difference over the 15 continuous observed values "
+        "(0.01 is 0.5 mm of fingertip offset), over episodes:",
+        by_step, "Each episode's largest difference over its steps, by group of observed values, over episodes:",
+        groups, apart])
 
 
 if __name__ == "__main__":

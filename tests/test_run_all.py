@@ -292,3 +292,46 @@ def test_peers_table_carries_the_stored_numbers(run_all, stored):
 def test_peers_runs_only_when_named(run_all):
     assert run_all.STAGES["peers"].opt_in
     assert "peers" not in run_all._parser().parse_args(["--out", "x"]).stages
+
+
+def test_sim2sim_tables_carry_the_stored_numbers(run_all, stored):
+    """benchmarks/sim2sim.py's tables: rates per backend, agreement counts, divergence; the headline row."""
+    data = stored["sim2sim"]
+    text = run_all.render_block("sim2sim", data)
+    assert sum(set(line) <= set("|-: ") and "---" in line for line in text.splitlines()) == 4  # four tables
+    assert _cells(_row(text, "held rate")) == ["held rate", "0.930", "0.920"]
+    assert _cells(_row(text, "failed (non-finite physics)")) == ["failed (non-finite physics)", "0", "1"]
+    assert _cells(_row(text, "reached")) == ["reached", "190", "3", "2", "5", "0.975"]
+    assert _cells(_row(text, "held")) == ["held", "180", "6", "4", "10", "0.950"]
+    assert _cells(_row(text, "500")) == ["500", "3.1e-3", "2.5e-1", "1.5e+0"]
+    assert _cells(_row(text, "`fingertip_to_target_x20`"))[1:] == ["9.8e-3", "2.1e-1", "2.5e+0"]
+    assert "median 0.0123 mm, p95 0.5678 mm, max 12.345 mm" in text
+    assert "at some step: 42 (median first step 137)" in text and "0.123% (in 7 episodes)" in text
+    (head,) = run_all.headline_sim2sim(data)
+    assert head[0].startswith("sim-to-sim, 200 identical episodes") and head[1] == "0.930 / 0.920, same in 0.950"
+    summary = run_all.render_summary(stored)
+    assert "| 0.930 / 0.920, same in 0.950 |" in summary
+
+
+def test_classic_step_table_carries_the_stored_numbers(run_all, stored):
+    text = run_all.render_block("classic_step", stored["classic_step"])
+    rows = {_cells(line)[0]: _cells(line)[1:] for line in text.splitlines() if line.startswith("| ") and "us |" in line}
+    assert list(rows.values()) == [["4.3 us", "8.5 us", "0.5x"], ["100.0 us", "40.0 us", "2.5x"],
+                                   ["110.0 us", "44.0 us", "2.5x"], ["150.0 us", "60.0 us", "2.5x"]]
+    assert "Median over 3 interleaved rounds of 500 steps" in text and "SB3's `DummyVecEnv`" in text
+    no_sb3 = {**stored["classic_step"], "layers": ["mj_step", "raw"], "sb3_installed": False}
+    text = run_all.render_block("classic_step", no_sb3)
+    assert "stable-baselines3 not installed" in text and "Monitor" not in text
+
+
+def test_new_stages_run_their_scripts_with_the_documented_options(run_all, tmp_path, monkeypatch):
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
+    args = run_all._parser().parse_args(["--out", str(tmp_path)])
+    run_all.STAGES["sim2sim"].run(args, tmp_path)
+    run_all.STAGES["classic_step"].run(args, tmp_path)
+    (s_name, s_cmd), (c_name, c_cmd) = seen
+    assert s_name == "sim2sim" and s_cmd[1].endswith("benchmarks/sim2sim.py")
+    assert s_cmd[2:] == ["--checkpoint", "checkpoints/reacher3d_snn", "--episodes", "1000", "--seed", "777",
+                         "--json", str(tmp_path / "sim2sim.json")]
+    assert c_name == "classic_step" and c_cmd[2:] == ["--json", str(tmp_path / "classic_step.json")]

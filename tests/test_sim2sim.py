@@ -76,13 +76,39 @@ def test_agreement_counts_add_up(result):
     assert set(summary["observation_divergence"]["by_step"]) == {"0", "1", "10"}
 
 
-def test_cli_bad_checkpoint_is_one_line(tmp_path, capsys):
+def _cli(monkeypatch):
     import importlib.util
 
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))  # its _tables
     spec = importlib.util.spec_from_file_location("sim2sim_cli", Path(__file__).resolve().parents[1] / "benchmarks" / "sim2sim.py")
     cli = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(cli)
+    return cli
+
+
+def test_cli_bad_checkpoint_is_one_line(tmp_path, capsys, monkeypatch):
+    cli = _cli(monkeypatch)
     assert cli.main(["--checkpoint", str(tmp_path / "none"), "--episodes", "2"]) == 2
     err = capsys.readouterr().err.strip()
     assert "checkpoint not found" in err and "\n" not in err
     assert cli.main(["--checkpoint", str(RELEASED), "--episodes", "0"]) == 2
+
+
+def test_cli_json_is_small_and_renders_its_figures(result, monkeypatch):
+    """What --json keeps: the summary and one 0/1 character per episode and flag, no observations."""
+    import json
+
+    cli = _cli(monkeypatch)
+    summary = {**result.summary(), "per_episode": cli.episode_flags(result)}
+    flags = summary["per_episode"]
+    assert flags["mjx_held"] == "".join("1" if h else "0" for h in result.mjx.held)
+    assert flags["classic_reached"] == "".join("1" if r else "0" for r in result.classic.reached)
+    assert set(flags) == {"mjx_reached", "mjx_held", "classic_reached", "classic_held"}
+    assert len(json.dumps(summary)) < 4000  # 3 episodes of 13 x 18 observations would not fit
+    text = cli.render_markdown(json.loads(json.dumps(summary)))
+    rates = next(line for line in text.splitlines() if line.startswith("| held rate |"))
+    assert rates == f"| held rate | {np.mean(result.mjx.held):.3f} | {np.mean(result.classic.held):.3f} |"
+    table = summary["agreement"]["reached"]
+    counts = " | ".join(str(table[k]) for k in ("both", "only_mjx", "only_classic", "neither"))
+    assert f"| reached | {counts} |" in text
+    assert f"{EPISODES} episodes (seed 4, {LENGTH} steps" in text
