@@ -154,7 +154,8 @@ def run_throughput(args, out: Path) -> None:
 
 
 def run_compile(args, out: Path) -> None:
-    _run(_py("benchmarks/compile_time.py", "--warm", "--num-envs", args.num_envs, "--json", out / "compile.json"),
+    levers = [w for lever in args.compile_levers for w in ("--lever", lever)]
+    _run(_py("benchmarks/compile_time.py", "--warm", "--num-envs", args.num_envs, *levers, "--json", out / "compile.json"),
          out, "compile")
 
 
@@ -722,6 +723,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--scan-members", type=int, nargs="+", default=[1, 16, 64])
     parser.add_argument("--scan-precision", default="highest", choices=["highest", "high", "default"],
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
+    parser.add_argument("--compile-levers", nargs="+", default=["default"], metavar="LEVER",
+                        help="compile stage: levers of benchmarks/compile_time.py (the first is the run-time reference)")
     parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
