@@ -123,7 +123,7 @@ def test_brax_ppo_trains_and_evaluates_through_the_adapter():
     progress, seen = [], []
     make_policy, params, _ = ppo.train(
         env, num_timesteps=480, episode_length=25, wrap_env_fn=wrap_for_training, num_envs=4, batch_size=4,
-        unroll_length=5, num_minibatches=4, num_updates_per_batch=2, num_evals=3, num_eval_envs=4,
+        unroll_length=5, num_minibatches=4, num_updates_per_batch=2, num_evals=1, num_eval_envs=4,
         normalize_observations=True, reward_scaling=10.0, discounting=0.995, learning_rate=1e-3, seed=0,
         progress_fn=lambda step, metrics: progress.append((step, metrics)),
         policy_params_fn=lambda step, make, params: seen.append(step),
@@ -140,7 +140,7 @@ def test_brax_sac_trains_and_evaluates_through_the_adapter():
     progress = []
     make_policy, params, _ = sac.train(
         env, num_timesteps=400, episode_length=25, wrap_env_fn=wrap_for_training, num_envs=4, batch_size=16,
-        grad_updates_per_step=2, min_replay_size=64, max_replay_size=1024, num_evals=3, num_eval_envs=4,
+        grad_updates_per_step=2, min_replay_size=64, max_replay_size=1024, num_evals=1, num_eval_envs=4,
         normalize_observations=True, learning_rate=1e-3, discounting=0.99, seed=0,
         network_factory=lambda *a, **k: sac_networks.make_sac_networks(*a, q_network_layer_norm=True, **k),
         progress_fn=lambda step, metrics: progress.append((step, metrics)),

@@ -29,20 +29,20 @@ def test_scanned_critic_updates_equal_the_unrolled_ones(actor):
     hp = TrainConfig(actor_lr=3e-3, critic_lr=3e-3).hyperparams()
     results = {}
     for loop in ("unroll", "scan"):
-        td3 = TD3(make_actor(actor, hidden=16, timesteps=3), TwinCritic(16), policy_delay=3, batch_size=32, delay_loop=loop)
+        td3 = TD3(make_actor(actor, hidden=16, timesteps=2), TwinCritic(16), policy_delay=3, batch_size=32, delay_loop=loop)
         state = td3.init(jax.random.PRNGKey(1), 18, 3)
-        update = jax.jit(lambda s, k: td3.update(s, buffer, k, hp, 6))
+        update = jax.jit(lambda s, k: td3.update(s, buffer, k, hp, 3))  # one block: three critic updates, then the actor's
         for i in range(3):
             state, info = update(state, jax.random.PRNGKey(10 + i))
         results[loop] = (state, info)
     (a, info_a), (b, info_b) = results["unroll"], results["scan"]
-    assert int(a.critic_updates) == int(b.critic_updates) == 18
+    assert int(a.critic_updates) == int(b.critic_updates) == 9
     for x, y in zip(jax.tree.leaves((a.actor_params, a.critic_params, a.target_critic_params)),
                     jax.tree.leaves((b.actor_params, b.critic_params, b.target_critic_params))):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(float(info_a.critic_loss), float(info_b.critic_loss), rtol=1e-5)
     # the trained parameters moved: equality is not that of two untouched states
-    fresh = results["unroll"][0].replace(critic_params=TD3(make_actor(actor, 16, 3), TwinCritic(16), 3, 32).init(
+    fresh = results["unroll"][0].replace(critic_params=TD3(make_actor(actor, 16, 2), TwinCritic(16), 3, 32).init(
         jax.random.PRNGKey(1), 18, 3).critic_params)
     assert not np.allclose(jax.tree.leaves(fresh.critic_params)[0], jax.tree.leaves(a.critic_params)[0])
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -53,20 +54,23 @@ def test_usage_error_is_one_line():
     assert proc.stderr.strip().splitlines() == ["peers.py: error: --json FILE is required (or --render FILES)"]
 
 
-def test_smoke_run_scores_every_contender_on_the_same_targets(tmp_path):
+def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
     """The driver end to end on the CPU: our SAN is added as the reference, Brax SAC trains and is scored."""
     out = tmp_path / "peers.json"
+    # Every worker compiles cold (no persistent cache), so XLA's backend optimisation is turned
+    # off for them: compile is nearly all of a 1 s budget, and nothing here compares figures.
+    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke", "--contenders", "brax_sac", "--budget-s", "1",
          "--json", str(out), "--markdown", str(tmp_path / "peers.md"), "--plot", str(tmp_path / "peers.png")],
-        capture_output=True, text=True, cwd=ROOT, timeout=900,
+        capture_output=True, text=True, cwd=ROOT, timeout=900, env={**os.environ, "XLA_FLAGS": flags},
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(out.read_text())
     assert [r["name"] for r in data["runs"]] == ["snn", "brax_sac"]
     for run in data["runs"]:
         assert run["curve"], run["name"]
-        assert run["eval_seed"] == data["runs"][0]["eval_seed"] and run["eval_episodes"] == 16
+        assert run["eval_seed"] == data["runs"][0]["eval_seed"] and run["eval_episodes"] == peers.SMOKE["eval_episodes"]
         assert all(0 <= p["held"] <= p["reached"] <= 1 for p in run["curve"])  # held implies reached
         assert run["curve"][-1]["env_steps"] > 0 and run["compile_s"] > 0 and run["card"]
     assert "Brax SAC" in (tmp_path / "peers.md").read_text() and (tmp_path / "peers.png").is_file()

@@ -129,7 +129,8 @@ def test_per_env_stds_lie_in_the_range_differ_and_are_redrawn_at_episode_ends():
     assert bool(after.env_state.episode_done[0]) and not bool(after.env_state.episode_done[1:].any())
     assert new[0] != std[0] and 0.05 <= new[0] <= 0.3
     np.testing.assert_array_equal(new[1:], std[1:])
-    assert make_train(tiny_config()).init(jax.random.PRNGKey(0), hp).exploration_std is None
+    # without a range there is no per-env std (the state's structure: traced, not run)
+    assert jax.eval_shape(make_train(tiny_config()).init, jax.random.PRNGKey(0), hp).exploration_std is None
 
 
 def test_noise_range_is_checked():
