@@ -18,7 +18,7 @@ from pathlib import Path
 from snntd3_jax.config import TrainConfig
 
 CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": ("unroll", "scan"),
-           "time_loop": ("unroll", "scan")}
+           "time_loop": ("unroll", "scan"), "target_motion": ("fixed", "jumps", "glides")}
 
 
 def _bool(text: str) -> bool:

@@ -12,6 +12,19 @@ Sensors: the arm's touch sensor is part of the model (classic MuJoCo computes it
 observation, reward or metric reads it, and in MJX it costs the contact forces and their
 rays at every step (about half of the step on a CPU, 1-2% on a GPU), so ``Reacher3D`` skips
 sensor evaluation unless built with ``sensors=True``; ``data.sensordata`` then stays zero.
+
+Moving targets (``target_motion``): ``"fixed"`` keeps one target per episode (the paper's
+task). ``"jumps"`` holds each target for a random number of steps (uniform in
+``hold_steps``), then jumps to a fresh target from ``task.target_from_uniform``. ``"glides"``
+holds likewise, then moves the target from where it is to a fresh one along a minimum-jerk
+path, s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash and Hogan 1985, as the synthetic IMU
+reaches of ``snntd3_jax.imu.synthetic``), over a random number of steps (uniform in
+``glide_steps``), and holds the new target again. The target moves at the start of a step,
+before the physics, so the step's reward, observation and metrics use the target of that
+step, and the mocap body follows it. Randomness comes from the key in the state. With moving
+targets the metrics are on the then-current target: "reached" means within the radius of
+the target of some step, "held" within the radius of the current target over the episode's
+last HOLD_STEPS steps; the reward's "reached before" flag is likewise not cleared by a move.
 """
 
 from __future__ import annotations
@@ -48,6 +61,26 @@ class EpisodeMetrics:
         return self.hold_steps >= task.HOLD_STEPS
 
 
+TARGET_MOTIONS = ("fixed", "jumps", "glides")
+
+
+@struct.dataclass
+class TargetMotion:
+    """Where a moving target goes next (all zeros and unused for ``target_motion="fixed"``)."""
+
+    goal: jax.Array  # (3,) metres, the next target (already drawn)
+    start: jax.Array  # (3,) metres, where the current glide started
+    hold_left: jax.Array  # () int32, steps of holding left before the next move
+    glide_steps: jax.Array  # () int32, duration of the current glide (0: holding)
+    glide_t: jax.Array  # () int32, steps of the current glide done
+
+
+def minimum_jerk(tau: jax.Array) -> jax.Array:
+    """Minimum-jerk progress s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 on [0, 1] (clipped)."""
+    tau = jnp.clip(tau, 0.0, 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+
+
 @struct.dataclass
 class EnvState:
     """One environment (add a leading axis under vmap)."""
@@ -63,7 +96,13 @@ class EnvState:
     metrics: EpisodeMetrics  # running figures of the current episode
     last_episode: EpisodeMetrics  # figures of the episode that ended at the last step
     episode_done: jax.Array  # () bool, an episode ended at the last step
-    key: jax.Array  # PRNG key for automatic resets
+    key: jax.Array  # PRNG key for automatic resets (and target moves)
+    motion: TargetMotion  # moving-target state (zeros for target_motion="fixed")
+
+
+def _still(target: jax.Array) -> TargetMotion:
+    zi = jnp.zeros((), jnp.int32)
+    return TargetMotion(goal=target, start=target, hold_left=zi, glide_steps=zi, glide_t=zi)
 
 
 def _zero_metrics(distance: jax.Array) -> EpisodeMetrics:
@@ -109,11 +148,25 @@ class Reacher3D:
         episode_length: int = task.EPISODE_STEPS,
         success_radius: float = task.SUCCESS_RADIUS,
         sensors: bool = False,
+        target_motion: str = "fixed",
+        hold_steps: tuple[int, int] = (100, 200),
+        glide_steps: tuple[int, int] = (80, 150),
     ):
+        """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
+        and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
+        before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s)."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
             raise ValueError(f"success_radius must be > 0, got {success_radius}")
+        if target_motion not in TARGET_MOTIONS:
+            raise ValueError(f"target_motion must be one of {', '.join(TARGET_MOTIONS)}, got {target_motion!r}")
+        for name, (low, high) in (("hold_steps", hold_steps), ("glide_steps", glide_steps)):
+            if not 1 <= int(low) <= int(high):
+                raise ValueError(f"{name} must be (low, high) with 1 <= low <= high, got {(low, high)}")
+        self.target_motion = target_motion
+        self.hold_steps = (int(hold_steps[0]), int(hold_steps[1]))
+        self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
         if not sensors:
             self.mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
@@ -136,6 +189,11 @@ class Reacher3D:
         qvel = jnp.asarray(qvel, jnp.float32).reshape(3)
         target = jnp.asarray(target, jnp.float32).reshape(3)
         key = jax.random.PRNGKey(0) if key is None else key
+        if self.target_motion == "fixed":
+            motion = _still(target)
+        else:
+            key, k_motion = jax.random.split(key)
+            motion = self._next_move(_still(target), target, k_motion)
         data = self._blank.replace(qpos=qpos, qvel=qvel, mocap_pos=target[None, :])
         obs, distance, _, _ = self._observe(qpos, qvel, target)
         false = jnp.zeros((), bool)
@@ -153,7 +211,40 @@ class Reacher3D:
             last_episode=metrics,
             episode_done=false,
             key=key,
+            motion=motion,
         )
+
+    # -- moving targets ----------------------------------------------------------------
+    def _next_move(self, motion: TargetMotion, target: jax.Array, key: jax.Array) -> TargetMotion:
+        """Holding at ``target``: a fresh goal and a fresh hold."""
+        k_goal, k_hold = jax.random.split(key)
+        goal = task.target_from_uniform(jax.random.uniform(k_goal, (3,)), jnp).astype(jnp.float32)
+        hold = jax.random.randint(k_hold, (), self.hold_steps[0], self.hold_steps[1] + 1, jnp.int32)
+        return motion.replace(goal=goal, start=target, hold_left=hold, glide_steps=jnp.zeros((), jnp.int32),
+                              glide_t=jnp.zeros((), jnp.int32))
+
+    def _move_target(self, target: jax.Array, motion: TargetMotion, key: jax.Array):
+        """The target of this step and the motion state after it."""
+        gliding = motion.glide_steps > 0
+        hold_left = jnp.where(gliding, motion.hold_left, motion.hold_left - 1)
+        begin = ~gliding & (hold_left <= 0)
+        k_glide, k_next = jax.random.split(key)
+        if self.target_motion == "jumps":
+            arrived = begin
+            new_target = jnp.where(begin, motion.goal, target)
+            moved = motion.replace(hold_left=hold_left)
+        else:
+            duration = jax.random.randint(k_glide, (), self.glide_steps[0], self.glide_steps[1] + 1, jnp.int32)
+            glide_steps = jnp.where(begin, duration, motion.glide_steps)
+            start = jnp.where(begin, target, motion.start)
+            glide_t = jnp.where(begin, 1, jnp.where(gliding, motion.glide_t + 1, 0))
+            on_path = start + (motion.goal - start) * minimum_jerk(glide_t / jnp.maximum(glide_steps, 1))
+            arrived = (glide_steps > 0) & (glide_t >= glide_steps)
+            new_target = jnp.where(arrived, motion.goal, jnp.where(glide_steps > 0, on_path, target))
+            moved = motion.replace(start=start, hold_left=hold_left, glide_steps=glide_steps, glide_t=glide_t)
+        fresh = self._next_move(moved, new_target, k_next)
+        motion = jax.tree.map(lambda a, b: jnp.where(arrived, a, b), fresh, moved)
+        return new_target.astype(jnp.float32), motion
 
     # -- dynamics ----------------------------------------------------------------------
     def _observe(self, qpos, qvel, target):
@@ -173,8 +264,15 @@ class Reacher3D:
         bad_action = ~jnp.all(finite)
         action = jnp.clip(jnp.where(finite, action, 0.0), -1.0, 1.0)
 
-        data = mjx.step(self.model, state.data.replace(ctrl=action))
-        obs, distance, ground, self_collision = self._observe(data.qpos, data.qvel, state.target)
+        key, reset_key = jax.random.split(state.key)
+        if self.target_motion == "fixed":
+            target, motion, data_in = state.target, state.motion, state.data.replace(ctrl=action)
+        else:
+            key, motion_key = jax.random.split(key)
+            target, motion = self._move_target(state.target, state.motion, motion_key)
+            data_in = state.data.replace(ctrl=action, mocap_pos=target[None, :])
+        data = mjx.step(self.model, data_in)
+        obs, distance, ground, self_collision = self._observe(data.qpos, data.qvel, target)
         physics_ok = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         within = distance < self.success_radius
 
@@ -199,9 +297,10 @@ class Reacher3D:
         truncated = (steps >= self.episode_length) & ~done
         finished = done | truncated
 
-        key, reset_key = jax.random.split(state.key)
         stepped = state.replace(
             data=data,
+            target=target,
+            motion=motion,
             obs=jnp.where(physics_ok, obs, 0.0),
             final_obs=jnp.where(physics_ok, obs, 0.0),
             reward=reward,

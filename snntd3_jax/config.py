@@ -54,6 +54,7 @@ HYPERPARAMETERS = (
     "leak",
 )
 LOOP_MODES = ("unroll", "scan")
+TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,6 +121,8 @@ class TrainConfig:
     """Success radius in metres (the paper's 5 mm)."""
     episode_length: int = 500
     """Steps per episode before truncation."""
+    target_motion: str = "fixed"
+    """Training targets: 'fixed' per episode, or moving within one ('jumps', 'glides'); evaluation keeps them fixed."""
     matmul_precision: str = "highest"
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
     network_precision: str = "highest"
@@ -154,6 +157,8 @@ class TrainConfig:
                 errors.append(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.actor not in ("snn", "mlp"):
             errors.append(f"actor must be 'snn' or 'mlp', got {self.actor!r}")
+        if self.target_motion not in TARGET_MOTIONS:
+            errors.append(f"target_motion must be 'fixed', 'jumps' or 'glides', got {self.target_motion!r}")
         if self.reset not in ("zero", "subtract"):
             errors.append(f"reset must be 'zero' or 'subtract', got {self.reset!r}")
         if self.updates_per_iter % self.policy_delay:

@@ -85,9 +85,16 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
         self.config = config
-        self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius)
+        self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius,
+                                    target_motion=config.target_motion)
+        # Evaluation is the paper's metric, on fixed targets, whatever the training targets do.
+        self.eval_env = self.env
+        if getattr(self.env, "target_motion", "fixed") != "fixed":
+            self.eval_env = Reacher3D(episode_length=self.env.episode_length, success_radius=self.env.success_radius)
         if config.share_env_step:
-            self.env = SharedStepEnv(self.env)
+            shared = SharedStepEnv(self.env)
+            self.eval_env = shared if self.eval_env is self.env else SharedStepEnv(self.eval_env)
+            self.env = shared
         precision = config.network_precision
         actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision,
                            time_loop=config.time_loop, obs_norm=config.obs_normalization)
@@ -201,9 +208,10 @@ class Trainer:
         return state, metrics
 
     def evaluate(self, actor_params, key: jax.Array, hp: HyperParams, episodes: int | None = None) -> EvalMetrics:
-        """The deterministic policy on ``episodes`` fresh random targets."""
+        """The deterministic policy on ``episodes`` fresh random targets, fixed within each episode
+        (also when training uses ``target_motion`` "jumps" or "glides")."""
         episodes = episodes or self.config.eval_episodes
-        return evaluate_mjx(self.env, lambda obs: self.td3.act(actor_params, obs, hp), key, episodes)
+        return evaluate_mjx(self.eval_env, lambda obs: self.td3.act(actor_params, obs, hp), key, episodes)
 
     def train(self, key: jax.Array, hp: HyperParams):
         """The whole run: init and ``total_chunks`` chunks. Returns (state, metrics per chunk)."""
