@@ -163,9 +163,7 @@ class TD3:
 
     def update(self, state: LearnerState, buffer: ReplayBuffer, key: jax.Array, hp: HyperParams, num_updates: int):
         """``num_updates`` critic updates, with an actor and target update after every ``policy_delay``."""
-        blocks = num_updates // self.policy_delay
-
-        delay = self.policy_delay
+        blocks, delay = num_updates // self.policy_delay, self.policy_delay
 
         def block(state, key):
             keys = jax.random.split(key, 2 * delay)
