@@ -41,6 +41,7 @@ CANDIDATES = {
     "n3_1024_noise": _MANY_ENVS + _NOISE,  # + per-env stds in [0.001, 0.4] (FastTD3's range)
     "n3_1024_noise_ln512": _MANY_ENVS + _NOISE + _CRITIC,  # + a 512-wide layer-norm critic
     "n3_1024_noise_ln512_norm": _MANY_ENVS + _NOISE + _CRITIC + ["--obs-normalization", "true"],
+    "n3_1024_noise_c51": _MANY_ENVS + _NOISE + ["--critic-atoms", "101"],  # + FastTD3's distributional critic
 }
 
 

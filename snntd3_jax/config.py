@@ -21,8 +21,10 @@ github.com/younggyoseo/FastTD3): many parallel envs (1,024 on MuJoCo Playground,
 IsaacLab), large batches (32,768), few gradient updates per iteration (2), n-step returns
 (3 on several tasks, 1 by default), per-env exploration noise stds drawn uniformly from
 [0.001, 0.4] and redrawn for an env whose episode ended, a wider critic (1024 -> 512 -> 256 units), observation normalisation,
-and a distributional critic (101 atoms). The options below switch on each piece but the
-last (not implemented); their defaults keep this project's earlier behaviour bit for bit.
+and a distributional critic (101 atoms). The options below switch on each piece; their
+defaults keep this project's earlier behaviour bit for bit. The distributional critic's
+support, [-300, 400] by default, spans this task's returns at gamma 0.99: 4.0 per step (the
+most the reward gives) forever is 400, and -3 per step (30 cm away, no bonus) forever is -300.
 Layer norm in the critic (``critic_layer_norm``) is not in FastTD3's defaults; its code
 notes that it sometimes helped on DeepMind Control tasks.
 
@@ -147,6 +149,12 @@ class TrainConfig:
     """Layer norm after each hidden layer of the critics, before the ReLU."""
     obs_normalization: bool = False
     """Normalise observations by a running mean and variance of those collected (actor and critics)."""
+    critic_atoms: int = 0
+    """0: scalar critics; >= 2: distributional (C51) critics over this many atoms (FastTD3: 101)."""
+    critic_v_min: float = -300.0
+    """Lowest return value of the distributional critics' atoms."""
+    critic_v_max: float = 400.0
+    """Highest return value of the distributional critics' atoms."""
 
     def __post_init__(self):
         errors = []
@@ -194,6 +202,10 @@ class TrainConfig:
         else:
             if not widths or min(widths) < 1:
                 errors.append(f"critic_widths must be a comma list of positive integers, got {self.critic_widths!r}")
+        if self.critic_atoms == 1 or self.critic_atoms < 0:
+            errors.append(f"critic_atoms must be 0 (scalar critics) or >= 2, got {self.critic_atoms}")
+        if not self.critic_v_min < self.critic_v_max:
+            errors.append(f"critic_v_min ({self.critic_v_min}) must be below critic_v_max ({self.critic_v_max})")
         for name in ("critic_layer_norm", "obs_normalization", "share_env_step"):
             if not isinstance(getattr(self, name), bool):
                 errors.append(f"{name} must be true or false, got {getattr(self, name)!r}")

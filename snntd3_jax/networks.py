@@ -85,13 +85,15 @@ class Critic(nn.Module):
     """One Q network over the 36 encoded state values and the 3 actions (39 inputs).
 
     Hidden layers of ``widths`` units (empty: two of ``hidden``), each optionally followed
-    by layer norm before its ReLU.
+    by layer norm before its ReLU. With ``atoms`` > 0 it returns (..., atoms) logits of a
+    categorical value distribution (snntd3_jax.distributional) instead of the value (...).
     """
 
     hidden: int = 256
     precision: str | None = None
     widths: tuple[int, ...] = ()
     layer_norm: bool = False
+    atoms: int = 0
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -102,20 +104,23 @@ class Critic(nn.Module):
             if self.layer_norm:
                 x = nn.LayerNorm()(x)
             x = nn.relu(x)
+        if self.atoms:
+            return dense(self.atoms)(x)
         return dense(1)(x)[..., 0]
 
 
 class TwinCritic(nn.Module):
-    """The twin critics of TD3: returns (q1, q2), each (...)."""
+    """The twin critics of TD3: returns (q1, q2), each (...), or each (..., atoms) logits."""
 
     hidden: int = 256
     precision: str | None = None
     widths: tuple[int, ...] = ()
     layer_norm: bool = False
+    atoms: int = 0
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array):
-        make = lambda name: Critic(self.hidden, self.precision, self.widths, self.layer_norm, name=name)  # noqa: E731
+        make = lambda name: Critic(self.hidden, self.precision, self.widths, self.layer_norm, self.atoms, name=name)  # noqa: E731
         return make("q1")(obs, action), make("q2")(obs, action)
 
 

@@ -8,7 +8,12 @@ target updates, Polyak averaging. Every scalar hyperparameter arrives as a trace
 Options: n-step returns (``n_step`` > 1: the replayed reward is the discounted sum over up to
 n steps of one episode and the bootstrap discount gamma^m, see ``buffer_sample_nstep``);
 observation normalisation (the actor carries the statistics, the critics get the same
-normalised observations); ``delay_loop="scan"`` traces the critic updates of a block once.
+normalised observations); ``delay_loop="scan"`` traces the critic updates of a block once;
+a distributional critic (``values``, the atoms of snntd3_jax.distributional, given when the
+critic returns logits): each critic learns the projected distribution of r + discount Z' by
+cross-entropy, where Z' is the distribution of whichever target critic has the lower mean at
+the smoothed target action (clipped double Q on the means), and the actor ascends the mean of
+the first critic.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from snntd3_jax import normalization
+from snntd3_jax import distributional, normalization
 from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_sample, buffer_sample_nstep
 from snntd3_jax.config import HyperParams
 from snntd3_jax.spiking import NeuronParams
@@ -57,9 +62,10 @@ class TD3:
     """TD3 around an actor and a twin critic (flax modules); all methods are pure."""
 
     def __init__(self, actor: nn.Module, critic: nn.Module, policy_delay: int, batch_size: int,
-                 delay_loop: str = "unroll", n_step: int = 1, num_envs: int = 1):
+                 delay_loop: str = "unroll", n_step: int = 1, num_envs: int = 1, values: jax.Array | None = None):
         self.actor = actor
         self.critic = critic
+        self.values = values  # the atoms' return values of a distributional critic; None: scalar critics
         self.policy_delay = int(policy_delay)
         self.batch_size = int(batch_size)
         if delay_loop not in ("unroll", "scan"):
@@ -106,18 +112,35 @@ class TD3:
             batch = jax.lax.with_sharding_constraint(batch, self.batch_sharding)
         return batch, discount
 
+    def value(self, critic_output: jax.Array) -> jax.Array:
+        """A critic's value: its output, or the mean of its distribution."""
+        if self.values is None:
+            return critic_output
+        return distributional.expected_value(critic_output, self.values)
+
     def td_target(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams,
                   discount: jax.Array | None = None) -> jax.Array:
         """Clipped double-Q target r + discount (1 - terminal) min(Q1', Q2') at a smoothed target action.
 
-        ``discount`` is gamma (None) or, for n-step batches, gamma^m per row.
+        ``discount`` is gamma (None) or, for n-step batches, gamma^m per row. For a
+        distributional critic, the projected distribution (batch, atoms) of the same sum.
         """
         next_action = self.actor.apply(state.target_actor_params, batch.next_obs, neuron_params(hp))
         noise = jnp.clip(hp.policy_noise * jax.random.normal(key, next_action.shape), -hp.noise_clip, hp.noise_clip)
         next_action = jnp.clip(next_action + noise, -1.0, 1.0)
         q1, q2 = self.critic.apply(state.target_critic_params, self.critic_obs(state, batch.next_obs), next_action)
-        discount = hp.gamma if discount is None else discount
-        return batch.reward + discount * (1.0 - batch.terminal) * jnp.minimum(q1, q2)
+        discount = (hp.gamma if discount is None else discount) * (1.0 - batch.terminal)
+        if self.values is None:
+            return batch.reward + discount * jnp.minimum(q1, q2)
+        lower = jnp.where((self.value(q1) <= self.value(q2))[..., None], q1, q2)
+        probs = jax.nn.softmax(lower, axis=-1)
+        return distributional.project(probs, batch.reward, jnp.broadcast_to(discount, batch.reward.shape), self.values)
+
+    def critic_loss(self, q1: jax.Array, q2: jax.Array, target: jax.Array) -> jax.Array:
+        """Squared TD errors of both critics, or their cross-entropies to the target distribution."""
+        if self.values is None:
+            return jnp.mean((q1 - target) ** 2) + jnp.mean((q2 - target) ** 2)
+        return jnp.mean(distributional.cross_entropy(target, q1)) + jnp.mean(distributional.cross_entropy(target, q2))
 
     def critic_update(self, state: LearnerState, batch: Transition, key: jax.Array, hp: HyperParams,
                       discount: jax.Array | None = None):
@@ -126,7 +149,7 @@ class TD3:
 
         def loss_fn(params):
             q1, q2 = self.critic.apply(params, obs, batch.action)
-            return jnp.mean((q1 - target) ** 2) + jnp.mean((q2 - target) ** 2), jnp.mean(q1)
+            return self.critic_loss(q1, q2, target), jnp.mean(self.value(q1))
 
         (loss, q_mean), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.critic_params)
         updates, opt_state = _adam(hp.critic_lr).update(grads, state.critic_opt_state, state.critic_params)
@@ -145,7 +168,7 @@ class TD3:
         def loss_fn(params):
             action = self.actor.apply(params, batch.obs, neuron_params(hp))
             q1, _ = self.critic.apply(state.critic_params, obs, action)
-            return -jnp.mean(q1)
+            return -jnp.mean(self.value(q1))
 
         loss, grads = jax.value_and_grad(loss_fn)(state.actor_params)
         if normalization.has_stats(grads):  # the statistics are not learned: zero gradient, zero Adam step

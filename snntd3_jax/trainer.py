@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import EnvState, Reacher3D
-from snntd3_jax import normalization
+from snntd3_jax import distributional, normalization
 from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_add, buffer_init
 from snntd3_jax.config import HyperParams, TrainConfig
 from snntd3_jax.evaluation import EvalMetrics, evaluate_mjx
@@ -98,9 +98,11 @@ class Trainer:
         precision = config.network_precision
         actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision,
                            time_loop=config.time_loop, obs_norm=config.obs_normalization)
-        critic = TwinCritic(config.hidden, precision, widths=config.critic_hidden_sizes, layer_norm=config.critic_layer_norm)
+        critic = TwinCritic(config.hidden, precision, widths=config.critic_hidden_sizes, layer_norm=config.critic_layer_norm,
+                            atoms=config.critic_atoms)
+        values = distributional.support(config.critic_atoms, config.critic_v_min, config.critic_v_max) if config.critic_atoms else None
         self.td3 = TD3(actor, critic, config.policy_delay, config.batch_size, delay_loop=config.delay_loop,
-                       n_step=config.n_step, num_envs=config.num_envs)
+                       n_step=config.n_step, num_envs=config.num_envs, values=values)
 
     # -- state -------------------------------------------------------------------------
     def init(self, key: jax.Array, hp: HyperParams) -> TrainState:
