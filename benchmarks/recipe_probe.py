@@ -72,6 +72,27 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     return row
 
 
+def render_markdown(data: dict) -> str:
+    """One row per candidate and seed: process wall clock, compile, training, and when 0.95 came."""
+    from _tables import markdown_table
+
+    rows = []
+    for r in data["rows"]:
+        if "error" in r:
+            rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s",
+                         f"failed: {r['error']}", None, None, None, None, None])
+            continue
+        last = r["last_eval"] or {}
+        at = f"**{r['first_095_run_wall_s']:.0f} s**" if r["reached_095"] else f"not in {data['time_budget_s']:.0f} s of training"
+        rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s", f"{r['compile_s']:.0f} s",
+                     f"{r['train_s']:.0f} s", at, f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else None,
+                     f"{r['env_steps'] / 1e6:.2f}M",
+                     f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}"])
+    header = ["candidate", "seed", "cache", "process wall, start to exit", "compile", "training", "0.95 at (run wall)",
+              "env steps then", "env steps at exit", "last evaluation reached / held"]
+    return markdown_table(header, rows, align="lrlrrrrrrl")
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--candidate", action="append", default=None, metavar="NAME", help="repeatable; default: all")
@@ -103,18 +124,8 @@ def main(argv: list[str] | None = None) -> dict:
             print(json.dumps(row), flush=True)
             if args.json:  # written as it goes: a run cut short keeps the finished rows
                 Path(args.json).write_text(json.dumps({"time_budget_s": args.time_budget, "rows": rows}, indent=2))
-    print("\n| candidate | seed | process wall s | compile s | train s | env steps | 0.95 at (run wall s) | 0.95 at env steps | last eval reached / held |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if "error" in r:
-            print(f"| {r['candidate']} | {r['seed']} | {r['process_wall_s']:.0f} | {r['error']} | | | | | |")
-            continue
-        last = r["last_eval"] or {}
-        at = f"{r['first_095_run_wall_s']:.0f}" if r["reached_095"] else "not reached"
-        steps = f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else ""
-        print(f"| {r['candidate']} | {r['seed']} | {r['process_wall_s']:.0f} | {r['compile_s']:.0f} | {r['train_s']:.0f} | "
-              f"{r['env_steps'] / 1e6:.2f}M | {at} | {steps} | {last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f} |")
     result = {"time_budget_s": args.time_budget, "rows": rows}
+    print("\n" + render_markdown(result))
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2))
     return result

@@ -140,6 +140,11 @@ def run_env_variants(args, out: Path) -> None:
          out, "env_variants")
 
 
+def run_env_solver(args, out: Path) -> None:
+    _run(_py("benchmarks/env_variants.py", "--envs", 256, "--variant", "", "--variant", "solver=cg",
+             "--json", out / "env_solver.json"), out, "env_solver")
+
+
 def run_env_profile(args, out: Path) -> None:
     _run(_py("benchmarks/env_profile.py", "--envs", 256, "--steps", 50, "--out", out / "profile",
              "--variant", ENV_VARIANTS[0], "--variant", ""), out, "env_profile")
@@ -194,15 +199,13 @@ def run_evaluate(args, out: Path) -> None:
 
 
 def run_baseline(args, out: Path) -> None:
-    budget = args.baseline_budget_s
-    if budget is None:  # at least what our slowest successful run needed, at most 30 minutes
-        runs = (_load(out / "success.json") or {}).get("runs", [])
-        walls = [r["wall_s"] for r in runs if r["actor"] == "snn" and r["wall_s"] is not None]
-        budget = min(1800.0, max([300.0, *walls]))
-    _run(_py("benchmarks/sb3_baseline.py", "--budget-s", f"{budget:.0f}", "--eval-every-s", f"{budget / 3:.0f}",
-             "--eval-episodes", 100, "--final-eval-episodes", args.eval_episodes, "--eval-workers", 6,
-             "--torch-threads", 1, "--device", "cpu", "--json", out / "baseline.json"),
-         out, "baseline", env={"OMP_NUM_THREADS": "1"})
+    # SB3 at its fastest setting on this host (CPU on all cores, CPU on one thread, CUDA), 30 minutes
+    _run(_py("benchmarks/sb3_baseline.py", "--probe-settings", "--budget-s", f"{args.baseline_budget_s:.0f}",
+             "--final-eval-episodes", args.eval_episodes, "--json", out / "baseline.json"), out, "baseline")
+
+
+def run_sb3_control(args, out: Path) -> None:
+    _run(_py("benchmarks/sb3_env_control.py", "--seconds", 90, "--json", out / "sb3_control.json"), out, "sb3_control")
 
 
 def _scan_name(args) -> str:
@@ -220,6 +223,11 @@ def run_peers(args, out: Path) -> None:
     _run(_py("benchmarks/peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
              *(["--sweep"] if args.peers_sweep else []), "--json", out / "peers.json", "--plot", out / "peers.png"),
          out, "peers")
+
+
+def run_recipe(args, out: Path) -> None:
+    _run(_py("benchmarks/recipe_probe.py", *[w for c in args.recipe_candidates for w in ("--candidate", c)],
+             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--json", out / "recipe.json"), out, "recipe")
 
 
 def run_sim2sim(args, out: Path) -> None:
@@ -437,6 +445,50 @@ def headline_baseline(data: dict) -> list[tuple]:
              "-" if hit is None else "see section")]
 
 
+def headline_recipe(data: dict) -> list[tuple]:
+    out = []
+    for name in dict.fromkeys(r["candidate"] for r in data["rows"]):
+        rows = [r for r in data["rows"] if r["candidate"] == name and r.get("cache", "cold") == "cold"]
+        walls = sorted(r["process_wall_s"] if r.get("reached_095") else float("inf") for r in rows)
+        if not walls:
+            continue
+        median = walls[len(walls) // 2] if len(walls) % 2 else 0.5 * (walls[len(walls) // 2 - 1] + walls[len(walls) // 2])
+        reached = sum(w != float("inf") for w in walls)
+        value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(walls)} seeds reached)"
+        out.append((f"train.py to 0.95, cold cache, start to exit, `{name}`, median", value, "<= 60 s, 3 seeds",
+                    _met(median <= 60 and reached == len(walls) >= 3)))
+    return out
+
+
+def headline_peers(data: dict) -> list[tuple]:
+    out = []
+    for call in data if isinstance(data, list) else [data]:
+        runs = [r for r in call["runs"] if "error" not in r]
+        ours = next((r for r in runs if r["name"] == "snn"), None)
+        peers = [r for r in runs if r["name"].startswith("brax")]
+        if not ours or not peers:
+            continue
+        done = [r for r in peers if r.get("success")]
+        best = min(done, key=lambda r: r["success"]["wall_s"]) if done else None
+        mine = ours["success"]["wall_s"] if ours.get("success") else None
+        label = _PEER_LABELS.get(best["name"], best["name"]) if best else "no peer"
+        if mine is not None and best is not None:
+            theirs = best["success"]["wall_s"]
+            value = f"{mine:.0f} s / {theirs:.0f} s ({label}): " + (
+                f"ours {theirs / mine:.2f}x sooner" if mine <= theirs else f"{label} {mine / theirs:.2f}x sooner")
+            ok = theirs >= 5 * mine
+        else:
+            value = (f"{mine:.0f} s" if mine is not None else "not reached") + f" / {label} " + (
+                f"{best['success']['wall_s']:.0f} s" if best else f"none in {call['budget_s']:.0f} s")
+            ok = mine is not None and best is None and call["budget_s"] >= 5 * mine
+        out.append((f"time to 0.95, SAN / fastest Brax peer, {call['budget_s']:.0f} s budget each, one call",
+                    value, ">= 5x sooner", _met(ok)))
+    return out
+
+
+_PEER_LABELS = {"brax_ppo": "Brax PPO", "brax_sac": "Brax SAC"}
+
+
 def headline_exec(data: dict) -> list[tuple]:
     r = next((r for r in data["rows"] if r["implementation"].startswith("numpy")), None)
     return [("SAN per action, numpy, batch 1, median", f"{r['median_ms']:.3f} ms", "<= 0.05 ms (CPU)",
@@ -503,6 +555,8 @@ STAGES: dict[str, Stage] = {
                  "env_throughput:render_markdown", headline=headline_env),
     "env_variants": Stage("env_variants.py: the env step under the option sets of its table", run_env_variants,
                           "env_variants:render_markdown"),
+    "env_solver": Stage("env_variants.py: the env step at 256 envs with MJX's CG solver instead of Newton",
+                        run_env_solver, "env_variants:render_markdown"),
     "env_profile": Stage("env_profile.py: kernels per env step at 256 envs (profiler trace)", run_env_profile,
                          "env_profile:render_markdown"),
     "throughput": Stage("train_throughput.py: train step at 256 / 1,024 / 4,096 envs, SAN and MLP", run_throughput,
@@ -514,8 +568,12 @@ STAGES: dict[str, Stage] = {
     "mlp": Stage("the same for the MLP actor, first seed, same budget", run_mlp, output="success"),
     "evaluate": Stage(f"evaluate.py --episodes 1000 --seed {EVAL_SEED} on every run of the two above", run_evaluate,
                       output="success"),
-    "baseline": Stage("sb3_baseline.py: SB3 TD3 on classic MuJoCo, CPU (extra: baseline)", run_baseline,
-                      "sb3_baseline:render_markdown", headline=headline_baseline),
+    "baseline": Stage("sb3_baseline.py --probe-settings: SB3 TD3 on classic MuJoCo at its fastest device and thread "
+                      "setting, 30 minutes (extra: baseline; only when named, and alone on the host)", run_baseline,
+                      "sb3_baseline:render_markdown", headline=headline_baseline, opt_in=True),
+    "sb3_control": Stage("sb3_env_control.py: SB3 TD3's env steps/s on Reacher-v5 and on Reacher3D-v0, same host "
+                         "(extra: baseline; only when named)", run_sb3_control, "sb3_env_control:render_markdown",
+                         opt_in=True),
     "classic_step": Stage("classic_step.py: us per step, classic Reacher3D-v0 and gymnasium's Reacher-v5 "
                           "(gymnasium[mujoco]; SB3 layer: extra baseline)",
                           runs("benchmarks/classic_step.py", "--json", "{json}"), "classic_step:render_markdown"),
@@ -532,8 +590,11 @@ STAGES: dict[str, Stage] = {
                  headline=headline_imu),
     "sim2sim": Stage("sim2sim.py: the released SAN on MJX and classic MuJoCo, 1,000 identical episodes "
                      "(--sim2sim-checkpoint)", run_sim2sim, "sim2sim:render_markdown", headline=headline_sim2sim),
+    "recipe": Stage("recipe_probe.py: train.py to 0.95 from a cold cache, today's defaults and the FastTD3-style "
+                    "candidates (--recipe-candidates; only when named)", run_recipe, "recipe_probe:render_markdown",
+                    headline=headline_recipe, opt_in=True),
     "peers": Stage("peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
-                   "only when named)", run_peers, "peers:render_markdown", opt_in=True),
+                   "only when named)", run_peers, "peers:render_markdown", headline=headline_peers, opt_in=True),
     "broad": Stage("imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
                    "imu_broad:render_markdown", headline=headline_broad),
 }
@@ -715,8 +776,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--budget-s", type=float, default=600, help="training seconds per run of the success stage")
     parser.add_argument("--train-args", nargs=argparse.REMAINDER, default=[], help="extra train.py options (last)")
     parser.add_argument("--eval-episodes", type=int, default=1000)
-    parser.add_argument("--baseline-budget-s", type=float, default=None,
-                        help="default: the slowest SAN run's wall-clock to 0.95, within [300, 1800] s")
+    parser.add_argument("--baseline-budget-s", type=float, default=1800,
+                        help="baseline stage: SB3's training wall-clock, s (30 minutes)")
     parser.add_argument("--env-envs", type=int, nargs="+", default=[256, 4096, 65536])
     parser.add_argument("--throughput-envs", type=int, nargs="+", default=[256, 1024, 4096])
     parser.add_argument("--iters-per-chunk", type=int, default=50, help="throughput stage: iterations per timed chunk")
@@ -725,6 +786,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
     parser.add_argument("--compile-levers", nargs="+", default=["default"], metavar="LEVER",
                         help="compile stage: levers of benchmarks/compile_time.py (the first is the run-time reference)")
+    parser.add_argument("--recipe-candidates", nargs="+", default=["default", "n3_1024_noise"],
+                        help="recipe stage: candidates of benchmarks/recipe_probe.py")
+    parser.add_argument("--recipe-budget-s", type=float, default=60, help="recipe stage: seconds of training per run")
     parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")

@@ -449,6 +449,12 @@ def main(argv: Sequence[str] | None = None) -> dict:
     except ImportError as err:
         print(f"error: {err.name} is not installed; pip install -e '.[baseline]' (stable-baselines3, torch)", file=sys.stderr)
         sys.exit(2)
+    try:
+        import envs  # noqa: F401  (gym.make's "envs:Reacher3D-v0" imports it)
+    except ImportError:
+        print("error: this Python does not have snntd3_jax installed (no module 'envs'); pip install -e '.[baseline]'",
+              file=sys.stderr)
+        sys.exit(2)
     from stable_baselines3 import TD3
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.noise import NormalActionNoise

@@ -335,3 +335,35 @@ def test_new_stages_run_their_scripts_with_the_documented_options(run_all, tmp_p
     assert s_cmd[2:] == ["--checkpoint", "checkpoints/reacher3d_snn", "--episodes", "1000", "--seed", "777",
                          "--json", str(tmp_path / "sim2sim.json")]
     assert c_name == "classic_step" and c_cmd[2:] == ["--json", str(tmp_path / "classic_step.json")]
+
+
+def test_recipe_table_and_headline_carry_the_stored_numbers(run_all, stored):
+    data = stored["recipe"]
+    text = run_all.render_block("recipe", data)
+    assert "| default | 1 | cold | 150 s | 70 s | 60 s | not in 60 s of training | - | 5.00M | 0.969 / 0.928 |" in text
+    assert "| fast | 2 | cold | 58 s | 21 s | 30 s | **56 s** | 9.00M | 9.00M | 0.970 / 0.955 |" in text
+    assert "failed: ValueError: bad option" in text
+    rows = {r[0]: r for r in run_all.headline_recipe(data)}
+    # median of 50 s, 58 s and a failed seed (never reached): 58 s, and not met since a seed failed
+    assert rows["train.py to 0.95, cold cache, start to exit, `fast`, median"][1:] == (
+        "58 s (2 of 3 seeds reached)", "<= 60 s, 3 seeds", "no")
+    assert rows["train.py to 0.95, cold cache, start to exit, `default`, median"][1] == "not reached (0 of 1 seeds reached)"
+    assert run_all.STAGES["recipe"].opt_in
+
+
+def test_peers_headline_is_the_ratio_to_the_fastest_brax_peer(run_all, stored):
+    (measure, value, target, met), = run_all.headline_peers(stored["peers"])
+    assert value == "50 s / 100 s (Brax PPO): ours 2.00x sooner" and target == ">= 5x sooner" and met == "no"
+    slower = json.loads(json.dumps(stored["peers"]))
+    next(r for r in slower["runs"] if r["name"] == "snn")["success"]["wall_s"] = 150.0
+    assert run_all.headline_peers(slower)[0][1] == "150 s / 100 s (Brax PPO): Brax PPO 1.50x sooner"
+
+
+def test_env_solver_stage_runs_the_cg_variant(run_all, stored, tmp_path, monkeypatch):
+    text = run_all.render_block("env_solver", stored["env_solver"])
+    assert "| 1 iteration, no warm start, no touch sensor, solver=cg | `solver=cg` | 0.770M |" in text
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
+    run_all.STAGES["env_solver"].run(run_all._parser().parse_args(["--out", str(tmp_path)]), tmp_path)
+    assert seen[0][0] == "env_solver" and seen[0][1][2:] == [
+        "--envs", "256", "--variant", "", "--variant", "solver=cg", "--json", str(tmp_path / "env_solver.json")]
