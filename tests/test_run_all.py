@@ -367,3 +367,17 @@ def test_env_solver_stage_runs_the_cg_variant(run_all, stored, tmp_path, monkeyp
     run_all.STAGES["env_solver"].run(run_all._parser().parse_args(["--out", str(tmp_path)]), tmp_path)
     assert seen[0][0] == "env_solver" and seen[0][1][2:] == [
         "--envs", "256", "--variant", "", "--variant", "solver=cg", "--json", str(tmp_path / "env_solver.json")]
+
+
+def test_sb3_stages_probe_settings_and_run_only_when_named(run_all, stored, tmp_path, monkeypatch):
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
+    args = run_all._parser().parse_args(["--out", str(tmp_path)])
+    run_all.STAGES["baseline"].run(args, tmp_path)
+    run_all.STAGES["sb3_control"].run(args, tmp_path)
+    (b_name, b_cmd), (c_name, c_cmd) = seen
+    assert b_cmd[1].endswith("benchmarks/sb3_baseline.py") and b_cmd[2:5] == ["--probe-settings", "--budget-s", "1800"]
+    assert c_cmd[1].endswith("benchmarks/sb3_env_control.py") and c_cmd[-2:] == ["--json", str(tmp_path / "sb3_control.json")]
+    assert run_all.STAGES["baseline"].opt_in and run_all.STAGES["sb3_control"].opt_in
+    text = run_all.render_block("sb3_control", stored["sb3_control"])
+    assert "| 1 | Reacher3D-v0 | 90.0 | 8,100 | 90 s | 3 |" in text and "medians: 0.90." in text
