@@ -123,3 +123,15 @@ def test_config_checks_and_builds_the_distributional_critic():
     learner = jax.eval_shape(lambda key: trainer.td3.init(key, 18, 3), jax.random.PRNGKey(0))
     assert learner.critic_params["params"]["q1"]["Dense_2"]["kernel"].shape[-1] == 11
     assert make_train(tiny_config()).td3.values is None
+
+
+def test_trainer_chunk_updates_the_distributional_critics():
+    config = tiny_config(critic_atoms=11, critic_v_min=-50.0, critic_v_max=100.0, warmup_steps=0)
+    trainer = make_train(config)
+    hp = config.hyperparams()
+    state = trainer.init(jax.random.PRNGKey(0), hp)
+    after, metrics = jax.jit(trainer.chunk)(state, hp)
+    assert bool(metrics.finite)
+    assert int(after.learner.critic_updates) == config.iters_per_chunk * config.updates_per_iter
+    kernel = lambda s: s.learner.critic_params["params"]["q1"]["Dense_2"]["kernel"]  # noqa: E731
+    assert kernel(after).shape[-1] == 11 and not np.allclose(kernel(after), kernel(state))
