@@ -55,6 +55,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="devices to spread the envs and each replayed batch over (default: all local devices; "
                              "--num-envs and --batch-size are totals); several hosts: see docs/multi_gpu.md")
     parser.add_argument("--no-compile-cache", action="store_true", help="do not use the persistent XLA compilation cache")
+    parser.add_argument("--executable-cache", action="store_true",
+                        help="keep the compiled programs in your own cache folder and load them on a warm start, "
+                             "skipping tracing and lowering (one device; the files are pickles signed with a key "
+                             "only you can read: never copy them from anyone else)")
     return parser
 
 
@@ -96,8 +100,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     run_dir = args.resume or args.out or Path("runs") / f"{config.actor}_seed{config.seed}"
+    executables = None
+    if args.executable_cache:
+        from snntd3_jax.exec_cache import ExecutableCache
+
+        try:
+            executables = ExecutableCache()
+        except OSError as err:
+            print(f"train.py: {err}", file=sys.stderr)
     try:
-        summary = run_training(config, run_dir, resume=args.resume is not None, devices=args.devices)
+        summary = run_training(config, run_dir, resume=args.resume is not None, devices=args.devices,
+                               executable_cache=executables)
     except TrainingDiverged as err:
         print(f"train.py: training stopped: {err}", file=sys.stderr)
         return 3

@@ -122,6 +122,24 @@ def _compile_all(programs: dict[str, tuple]) -> tuple[dict[str, Any], float]:
     return compiled, time.perf_counter() - start
 
 
+def _cached_or_compiled(config, trainer, key, hp, cache, echo) -> tuple[dict[str, Any], float]:
+    """The three programs from ``cache`` if it has all of them, else compiled (and stored there)."""
+    if cache is not None:
+        start = time.perf_counter()
+        loaded = {name: cache.load(config, name) for name in ("init", "chunk", "evaluate")}
+        if all(program is not None for program in loaded.values()):
+            echo(f"loaded the compiled programs from the executable cache {cache.directory}")
+            return loaded, time.perf_counter() - start
+    compiled, seconds = _compile_all(training_programs(trainer, key, hp))
+    if cache is not None:
+        try:
+            for name, program in compiled.items():
+                cache.store(config, name, program)
+        except (OSError, TypeError, ValueError) as err:  # a full disk, or a backend that cannot serialise
+            echo(f"executable cache not written: {err}")
+    return compiled, seconds
+
+
 def run_training(
     config: TrainConfig,
     run_dir: str | Path,
@@ -129,6 +147,7 @@ def run_training(
     echo: Callable[[str], None] = print,
     max_chunks: int | None = None,
     devices: int | None = None,
+    executable_cache: Any = None,
 ) -> dict[str, Any]:
     """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
 
@@ -136,7 +155,9 @@ def run_training(
     that many chunks in this call (used by tests to simulate an interruption). ``devices``
     (default: all) spreads the envs over a device mesh and splits each replayed batch, so
     that the gradients are averaged across devices (see docs/multi_gpu.md); ``num_envs`` and
-    ``batch_size`` are totals over the devices.
+    ``batch_size`` are totals over the devices. ``executable_cache`` (an
+    ``exec_cache.ExecutableCache``, one device only) loads the compiled programs from it when it
+    has them and stores them when it has not.
     """
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -170,7 +191,7 @@ def run_training(
             trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
             init, compile_s = sharding.compile_sharded_init(trainer, key, hp, shardings)
         else:
-            compiled, compile_s = _compile_all(training_programs(trainer, key, hp))
+            compiled, compile_s = _cached_or_compiled(config, trainer, key, hp, executable_cache, echo)
             init, chunk_fn, eval_fn = compiled["init"], compiled["chunk"], compiled["evaluate"]
         state = init(key, hp)
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}

@@ -324,13 +324,18 @@ def test_classic_step_table_carries_the_stored_numbers(run_all, stored):
     assert "stable-baselines3 not installed" in text and "Monitor" not in text
 
 
-def test_new_stages_run_their_scripts_with_the_documented_options(run_all, tmp_path, monkeypatch):
+def _stage_commands(run_all, tmp_path, monkeypatch, *stages):
+    """The (name, command) each of ``stages`` would run with run_all's default options."""
     seen = []
     monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
     args = run_all._parser().parse_args(["--out", str(tmp_path)])
-    run_all.STAGES["sim2sim"].run(args, tmp_path)
-    run_all.STAGES["classic_step"].run(args, tmp_path)
-    (s_name, s_cmd), (c_name, c_cmd) = seen
+    for stage in stages:
+        run_all.STAGES[stage].run(args, tmp_path)
+    return seen
+
+
+def test_new_stages_run_their_scripts_with_the_documented_options(run_all, tmp_path, monkeypatch):
+    (s_name, s_cmd), (c_name, c_cmd) = _stage_commands(run_all, tmp_path, monkeypatch, "sim2sim", "classic_step")
     assert s_name == "sim2sim" and s_cmd[1].endswith("benchmarks/sim2sim.py")
     assert s_cmd[2:] == ["--checkpoint", "checkpoints/reacher3d_snn", "--episodes", "1000", "--seed", "777",
                          "--json", str(tmp_path / "sim2sim.json")]
@@ -362,20 +367,13 @@ def test_peers_headline_is_the_ratio_to_the_fastest_brax_peer(run_all, stored):
 def test_env_solver_stage_runs_the_cg_variant(run_all, stored, tmp_path, monkeypatch):
     text = run_all.render_block("env_solver", stored["env_solver"])
     assert "| 1 iteration, no warm start, no touch sensor, solver=cg | `solver=cg` | 0.770M |" in text
-    seen = []
-    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
-    run_all.STAGES["env_solver"].run(run_all._parser().parse_args(["--out", str(tmp_path)]), tmp_path)
+    seen = _stage_commands(run_all, tmp_path, monkeypatch, "env_solver")
     assert seen[0][0] == "env_solver" and seen[0][1][2:] == [
         "--envs", "256", "--variant", "", "--variant", "solver=cg", "--json", str(tmp_path / "env_solver.json")]
 
 
 def test_sb3_stages_probe_settings_and_run_only_when_named(run_all, stored, tmp_path, monkeypatch):
-    seen = []
-    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name, **kw: seen.append((name, [str(c) for c in cmd])))
-    args = run_all._parser().parse_args(["--out", str(tmp_path)])
-    run_all.STAGES["baseline"].run(args, tmp_path)
-    run_all.STAGES["sb3_control"].run(args, tmp_path)
-    (b_name, b_cmd), (c_name, c_cmd) = seen
+    (b_name, b_cmd), (c_name, c_cmd) = _stage_commands(run_all, tmp_path, monkeypatch, "baseline", "sb3_control")
     assert b_cmd[1].endswith("benchmarks/sb3_baseline.py") and b_cmd[2:5] == ["--probe-settings", "--budget-s", "1800"]
     assert c_cmd[1].endswith("benchmarks/sb3_env_control.py") and c_cmd[-2:] == ["--json", str(tmp_path / "sb3_control.json")]
     assert run_all.STAGES["baseline"].opt_in and run_all.STAGES["sb3_control"].opt_in
