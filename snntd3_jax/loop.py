@@ -182,6 +182,8 @@ def run_training(
         key = jax.random.PRNGKey(config.seed)
         mesh = sharding.make_mesh(devices)
         multi = mesh.devices.size > 1
+        if multi and executable_cache is not None:
+            echo(f"executable cache: not used with {mesh.devices.size} devices (one device only)")
         if multi:
             shardings = sharding.state_shardings(
                 jax.eval_shape(trainer.init, key, hp), mesh, config.num_envs, config.buffer_capacity
