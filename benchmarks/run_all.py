@@ -449,10 +449,10 @@ def headline_recipe(data: dict) -> list[tuple]:
     out = []
     for name in dict.fromkeys(r["candidate"] for r in data["rows"]):
         rows = [r for r in data["rows"] if r["candidate"] == name and r.get("cache", "cold") == "cold"]
-        walls = sorted(r["process_wall_s"] if r.get("reached_095") else float("inf") for r in rows)
+        walls = [r["process_wall_s"] if r.get("reached_095") else float("inf") for r in rows]
         if not walls:
             continue
-        median = walls[len(walls) // 2] if len(walls) % 2 else 0.5 * (walls[len(walls) // 2 - 1] + walls[len(walls) // 2])
+        median = statistics.median(walls)
         reached = sum(w != float("inf") for w in walls)
         value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(walls)} seeds reached)"
         out.append((f"train.py to 0.95, cold cache, start to exit, `{name}`, median", value, "<= 60 s, 3 seeds",
@@ -471,7 +471,7 @@ def headline_peers(data: dict) -> list[tuple]:
         done = [r for r in peers if r.get("success")]
         best = min(done, key=lambda r: r["success"]["wall_s"]) if done else None
         mine = ours["success"]["wall_s"] if ours.get("success") else None
-        label = _PEER_LABELS.get(best["name"], best["name"]) if best else "no peer"
+        label = importlib.import_module("peers").LABELS.get(best["name"], best["name"]) if best else "no peer"
         if mine is not None and best is not None:
             theirs = best["success"]["wall_s"]
             value = f"{mine:.0f} s / {theirs:.0f} s ({label}): " + (
@@ -485,8 +485,6 @@ def headline_peers(data: dict) -> list[tuple]:
                     value, ">= 5x sooner", _met(ok)))
     return out
 
-
-_PEER_LABELS = {"brax_ppo": "Brax PPO", "brax_sac": "Brax SAC"}
 
 
 def headline_exec(data: dict) -> list[tuple]:

@@ -23,6 +23,7 @@ come from anyone else. Three guards keep it to the user's own files:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import hmac
 import json
@@ -52,6 +53,7 @@ def default_dir() -> Path:
     return default_cache_dir().parent / "executables"
 
 
+@functools.lru_cache(maxsize=1)  # read once per process: the source does not change under a run
 def _source_hash() -> str:
     digest = hashlib.sha256()
     for folder in _SOURCES:
