@@ -124,6 +124,10 @@ def main(argv: list[str] | None = None) -> int:
         f"held {last.get('held_rate', float('nan')):.3f} on {last.get('episodes', 0)} targets; "
         f"policy in {Path(summary['run_dir']) / 'policy'}"
     )
+    best = summary.get("best_eval")
+    if best and best["chunk"] != last.get("chunk"):
+        print(f"best evaluation: chunk {best['chunk']} ({best['env_steps']:,} env steps), reached {best['reached_rate']:.3f}, "
+              f"held {best['held_rate']:.3f}; its policy in {Path(summary['run_dir']) / 'policy_best'}")
     return 0
 
 

@@ -3,15 +3,19 @@
 The host never touches the hot loop: each call runs ``iters_per_chunk`` iterations on the
 device, and between calls the host reads a few scalars, prints a progress line, appends to
 ``log.csv`` (and TensorBoard where it is installed), evaluates every ``eval_every`` chunks,
-and checkpoints every ``checkpoint_every`` chunks. A non-finite loss or parameter stops the
-run before anything is written, so the last checkpoint stays the last good one. Ctrl-C
-finishes the chunk in flight, checkpoints and exits; a second Ctrl-C aborts.
+and checkpoints every ``checkpoint_every`` chunks. Each evaluation that beats the earlier ones
+(the lower of its reached and held rates, then held) rewrites ``policy_best/``; evaluations
+draw fresh targets each time, so a fresh-seed ``evaluate.py`` is the honest figure for it. A
+non-finite loss or parameter stops the run before anything is written, so the last checkpoint
+stays the last good one. Ctrl-C finishes the chunk in flight, checkpoints and exits; a second
+Ctrl-C aborts.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import shutil
 import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -27,6 +31,7 @@ from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import ChunkMetrics, make_train
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
+BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
 
 
 class TrainingDiverged(RuntimeError):
@@ -274,6 +279,9 @@ def run_training(
                 success = min(summary["reached_rate"], summary["held_rate"])
                 if meta["first_success"] is None and success >= (config.stop_success or 0.95):
                     meta["first_success"] = record
+                if primary and _better(record, meta.get("best_eval")):
+                    meta["best_eval"] = record
+                    _replace_policy(run_dir / BEST_POLICY, config, state.learner.actor_params, {"best_eval": record})
                 if config.stop_success > 0 and success >= config.stop_success:
                     stop["requested"] = True
                     echo(f"evaluation: reached and held both >= {config.stop_success} (lower of the two {success:.3f}): stopping")
@@ -298,6 +306,7 @@ def run_training(
             "finished": chunk >= config.total_chunks or meta["first_success"] is not None,
             "last_eval": meta["evals"][-1] if meta["evals"] else None,
             "first_success": meta["first_success"],
+            "best_eval": meta.get("best_eval"),
         }
         if primary:
             export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
@@ -310,6 +319,29 @@ def run_training(
         checkpoints.close()
         if previous_handler is not None:
             signal.signal(signal.SIGINT, previous_handler)
+
+
+def _score(record: dict[str, Any]) -> tuple[float, float]:
+    """What "best" means for an evaluation: the lower of reached and held first, then held."""
+    return min(record["reached_rate"], record["held_rate"]), record["held_rate"]
+
+
+def _better(record: dict[str, Any], best: dict[str, Any] | None) -> bool:
+    return best is None or _score(record) > _score(best)
+
+
+def _replace_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict[str, Any]) -> None:
+    """Writes the policy beside ``policy_dir`` first, then swaps it in, so that a crash mid-write
+    leaves the previous best (or its replacement) whole."""
+    fresh = policy_dir.with_name(policy_dir.name + ".partial")
+    stale = policy_dir.with_name(policy_dir.name + ".old")
+    for leftover in (fresh, stale):
+        shutil.rmtree(leftover, ignore_errors=True)
+    export_policy(fresh, config, actor_params, info=info)
+    if policy_dir.exists():
+        policy_dir.rename(stale)
+    fresh.rename(policy_dir)
+    shutil.rmtree(stale, ignore_errors=True)
 
 
 def _main_thread() -> bool:
