@@ -47,10 +47,11 @@ _SOURCES = (Path(__file__).resolve().parent, Path(__file__).resolve().parents[1]
 
 
 def default_dir() -> Path:
-    """``executables`` beside the persistent XLA cache (``$SNNTD3_CACHE_DIR`` moves both)."""
+    """``executables`` inside the persistent XLA cache's folder (``$SNNTD3_CACHE_DIR`` moves both),
+    so that a new, empty cache folder means a cold start for both."""
     from snntd3_jax.runtime import default_cache_dir
 
-    return default_cache_dir().parent / "executables"
+    return default_cache_dir() / "executables"
 
 
 @functools.lru_cache(maxsize=1)  # read once per process: the source does not change under a run

@@ -96,8 +96,18 @@ def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tm
         runs.append((done.stdout, json.loads((tmp_path / name / "summary.json").read_text())))
     (cold_out, cold), (warm_out, warm) = runs
     assert "loaded the compiled programs" not in cold_out and "loaded the compiled programs" in warm_out
-    assert len(list((tmp_path / "executables").glob("*.bin"))) == 3
+    assert len(list((tmp_path / "xla" / "executables").glob("*.bin"))) == 3
     # the loaded programs compute what the compiled ones did: the same seed gives the same run
     assert warm["env_steps"] == cold["env_steps"] and np.isfinite(warm["last_eval"]["return_mean"])
     same = ("return_mean", "reached_rate", "held_rate", "final_distance_mm_median")
     assert {k: warm["last_eval"][k] for k in same} == {k: cold["last_eval"][k] for k in same}
+
+
+def test_each_cache_folder_has_its_own_executables(tmp_path, monkeypatch):
+    """Two empty SNNTD3_CACHE_DIR folders side by side must not share compiled programs."""
+    from snntd3_jax.exec_cache import default_dir
+
+    monkeypatch.setenv("SNNTD3_CACHE_DIR", str(tmp_path / "a"))
+    first = default_dir()
+    monkeypatch.setenv("SNNTD3_CACHE_DIR", str(tmp_path / "b"))
+    assert default_dir() != first and default_dir().is_relative_to(tmp_path / "b")
