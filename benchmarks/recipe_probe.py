@@ -90,7 +90,12 @@ def render_markdown(data: dict) -> str:
                      f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}"])
     header = ["candidate", "seed", "cache", "process wall, start to exit", "compile", "training", "0.95 at (run wall)",
               "env steps then", "env steps at exit", "last evaluation reached / held"]
-    return markdown_table(header, rows, align="lrlrrrrrrl")
+    align = "lrlrrrrrrl"
+    if any("host" in r for r in data["rows"]):  # rows gathered on several hosts say which
+        header.insert(0, "host")
+        rows = [[r.get("host")] + row for r, row in zip(data["rows"], rows)]
+        align = "r" + align
+    return markdown_table(header, rows, align=align)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -100,7 +105,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--time-budget", type=float, default=75.0, help="seconds of training per run (compile and evaluations excluded)")
     parser.add_argument("--cache", choices=["cold", "warm"], default="cold")
     parser.add_argument("--out", type=Path, default=None, help="run directories (default: a temporary folder)")
-    parser.add_argument("--extra", default="", help="train.py options added to every candidate, e.g. '--eval-episodes 500'")
+    parser.add_argument("--extra", default="", help="train.py options added to every candidate, e.g. '--eval-episodes 500' or, for a lone flag, "
+                        "--extra=--executable-cache")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
@@ -119,7 +125,10 @@ def main(argv: list[str] | None = None) -> dict:
         for name in names:
             cache = shared_cache if args.cache == "warm" else Path(tempfile.mkdtemp(prefix=f"snntd3_cache_{name}_"))
             row = run_one(name, CANDIDATES[name] + shlex.split(args.extra), seed, args.time_budget, out, cache)
-            row["cache"] = args.cache
+            # a candidate's first run of a warm series finds nothing of its own in the cache: a cold start
+            row["cache"] = "warm" if args.cache == "warm" and any(r["candidate"] == name for r in rows) else "cold"
+            if "--executable-cache" in row["options"] and row["cache"] == "warm":
+                row["cache"] = "warm, executable cache"
             rows.append(row)
             print(json.dumps(row), flush=True)
             if args.json:  # written as it goes: a run cut short keeps the finished rows

@@ -457,6 +457,14 @@ def headline_recipe(data: dict) -> list[tuple]:
         value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(walls)} seeds reached)"
         out.append((f"train.py to 0.95, cold cache, start to exit, `{name}`, median", value, "<= 60 s, 3 seeds",
                     _met(median <= 60 and reached == len(walls) >= 3)))
+        warm = [r["process_wall_s"] if r.get("reached_095") else float("inf") for r in data["rows"]
+                if r["candidate"] == name and r.get("cache", "cold").startswith("warm")]
+        if warm:
+            median = statistics.median(warm)
+            reached = sum(w != float("inf") for w in warm)
+            value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(warm)} seeds reached)"
+            out.append((f"train.py to 0.95, warm cache, start to exit, `{name}`, median", value, "<= 30 s, 3 seeds",
+                        _met(median <= 30 and reached == len(warm) >= 3)))
     return out
 
 

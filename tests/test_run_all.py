@@ -353,7 +353,18 @@ def test_recipe_table_and_headline_carry_the_stored_numbers(run_all, stored):
     assert rows["train.py to 0.95, cold cache, start to exit, `fast`, median"][1:] == (
         "58 s (2 of 3 seeds reached)", "<= 60 s, 3 seeds", "no")
     assert rows["train.py to 0.95, cold cache, start to exit, `default`, median"][1] == "not reached (0 of 1 seeds reached)"
+    # warm starts are their own row: under 30 s, but two seeds are not the three the target asks for
+    assert rows["train.py to 0.95, warm cache, start to exit, `fast`, median"][1:] == (
+        "26 s (2 of 2 seeds reached)", "<= 30 s, 3 seeds", "no")
+    assert "| fast | 5 | warm, executable cache | 28 s | 2 s |" in text
+    assert "`default`, median" not in " ".join(r for r in rows if "warm" in r)
     assert run_all.STAGES["recipe"].opt_in
+
+
+def test_recipe_rows_from_several_hosts_name_their_host(run_all, stored):
+    data = {**stored["recipe"], "rows": [{**r, "host": 1 + i % 2} for i, r in enumerate(stored["recipe"]["rows"])]}
+    text = run_all.render_block("recipe", data)
+    assert "| host | candidate | seed |" in text and "| 2 | fast | 1 | cold | 50 s |" in text
 
 
 def test_peers_headline_is_the_ratio_to_the_fastest_brax_peer(run_all, stored):
