@@ -446,25 +446,20 @@ def headline_baseline(data: dict) -> list[tuple]:
 
 
 def headline_recipe(data: dict) -> list[tuple]:
+    """Per candidate, the median start-to-exit wall-clock of its cold runs, then of its warm ones."""
     out = []
+    kinds = (("cold", lambda cache: cache == "cold", 60), ("warm", lambda cache: cache.startswith("warm"), 30))
     for name in dict.fromkeys(r["candidate"] for r in data["rows"]):
-        rows = [r for r in data["rows"] if r["candidate"] == name and r.get("cache", "cold") == "cold"]
-        walls = [r["process_wall_s"] if r.get("reached_095") else float("inf") for r in rows]
-        if not walls:
-            continue
-        median = statistics.median(walls)
-        reached = sum(w != float("inf") for w in walls)
-        value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(walls)} seeds reached)"
-        out.append((f"train.py to 0.95, cold cache, start to exit, `{name}`, median", value, "<= 60 s, 3 seeds",
-                    _met(median <= 60 and reached == len(walls) >= 3)))
-        warm = [r["process_wall_s"] if r.get("reached_095") else float("inf") for r in data["rows"]
-                if r["candidate"] == name and r.get("cache", "cold").startswith("warm")]
-        if warm:
-            median = statistics.median(warm)
-            reached = sum(w != float("inf") for w in warm)
-            value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(warm)} seeds reached)"
-            out.append((f"train.py to 0.95, warm cache, start to exit, `{name}`, median", value, "<= 30 s, 3 seeds",
-                        _met(median <= 30 and reached == len(warm) >= 3)))
+        for kind, selects, target in kinds:
+            walls = [r["process_wall_s"] if r.get("reached_095") else float("inf") for r in data["rows"]
+                     if r["candidate"] == name and selects(r.get("cache", "cold"))]
+            if not walls:
+                continue
+            median = statistics.median(walls)
+            reached = sum(w != float("inf") for w in walls)
+            value = ("not reached" if median == float("inf") else f"{median:.0f} s") + f" ({reached} of {len(walls)} seeds reached)"
+            out.append((f"train.py to 0.95, {kind} cache, start to exit, `{name}`, median", value, f"<= {target} s, 3 seeds",
+                        _met(median <= target and reached == len(walls) >= 3)))
     return out
 
 
@@ -492,7 +487,6 @@ def headline_peers(data: dict) -> list[tuple]:
         out.append((f"time to 0.95, SAN / fastest Brax peer, {call['budget_s']:.0f} s budget each, one call",
                     value, ">= 5x sooner", _met(ok)))
     return out
-
 
 
 def headline_exec(data: dict) -> list[tuple]:

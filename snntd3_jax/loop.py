@@ -276,7 +276,7 @@ def run_training(
                 )
                 record = {"chunk": chunk, "env_steps": row["env_steps"], "wall_s": row["wall_s"], "train_s": row["train_s"], **summary}
                 meta["evals"].append(record)
-                success = min(summary["reached_rate"], summary["held_rate"])
+                success, _ = _score(record)
                 if meta["first_success"] is None and success >= (config.stop_success or 0.95):
                     meta["first_success"] = record
                 if primary and _better(record, meta.get("best_eval")):

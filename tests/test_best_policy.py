@@ -3,6 +3,7 @@
 import csv
 import json
 
+import jax
 import numpy as np
 
 from conftest import tiny_config
@@ -47,6 +48,4 @@ def test_best_policy_holds_the_actor_of_the_best_evaluation(tmp_path):
 
 
 def jax_leaves(tree):
-    import jax
-
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
