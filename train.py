@@ -18,7 +18,8 @@ from pathlib import Path
 from snntd3_jax.config import TrainConfig
 
 CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": ("unroll", "scan"),
-           "time_loop": ("unroll", "scan"), "target_motion": ("fixed", "jumps", "glides")}
+           "time_loop": ("unroll", "scan"), "target_motion": ("fixed", "jumps", "glides"),
+           "target_elevation": ("volume", "angle")}
 
 
 def _bool(text: str) -> bool:

@@ -151,20 +151,25 @@ class Reacher3D:
         target_motion: str = "fixed",
         hold_steps: tuple[int, int] = (100, 200),
         glide_steps: tuple[int, int] = (80, 150),
+        target_elevation: str = "volume",
     ):
         """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
-        before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s)."""
+        before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
+        how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``)."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
             raise ValueError(f"success_radius must be > 0, got {success_radius}")
         if target_motion not in TARGET_MOTIONS:
             raise ValueError(f"target_motion must be one of {', '.join(TARGET_MOTIONS)}, got {target_motion!r}")
+        if target_elevation not in task.TARGET_ELEVATIONS:
+            raise ValueError(f"target_elevation must be one of {', '.join(task.TARGET_ELEVATIONS)}, got {target_elevation!r}")
         for name, (low, high) in (("hold_steps", hold_steps), ("glide_steps", glide_steps)):
             if not 1 <= int(low) <= int(high):
                 raise ValueError(f"{name} must be (low, high) with 1 <= low <= high, got {(low, high)}")
         self.target_motion = target_motion
+        self.target_elevation = target_elevation
         self.hold_steps = (int(hold_steps[0]), int(hold_steps[1]))
         self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
@@ -180,7 +185,7 @@ class Reacher3D:
         """A new episode: random collision-free start at rest, random target."""
         key, k_pose, k_target = jax.random.split(key, 3)
         qpos = task.start_qpos_from_uniform(jax.random.uniform(k_pose, (3,)), jnp)
-        target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp)
+        target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp, self.target_elevation)
         return self.reset_to(qpos, jnp.zeros(3), target, key)
 
     def reset_to(self, qpos, qvel, target, key: jax.Array | None = None) -> EnvState:
@@ -218,7 +223,7 @@ class Reacher3D:
     def _next_move(self, motion: TargetMotion, target: jax.Array, key: jax.Array) -> TargetMotion:
         """Holding at ``target``: a fresh goal and a fresh hold."""
         k_goal, k_hold = jax.random.split(key)
-        goal = task.target_from_uniform(jax.random.uniform(k_goal, (3,)), jnp).astype(jnp.float32)
+        goal = task.target_from_uniform(jax.random.uniform(k_goal, (3,)), jnp, self.target_elevation).astype(jnp.float32)
         hold = jax.random.randint(k_hold, (), self.hold_steps[0], self.hold_steps[1] + 1, jnp.int32)
         return motion.replace(goal=goal, start=target, hold_left=hold, glide_steps=jnp.zeros((), jnp.int32),
                               glide_t=jnp.zeros((), jnp.int32))

@@ -143,18 +143,31 @@ def collision_flags_at(elbow_pos, tip_pos, xp: ModuleType):
     return ground.astype(elbow_pos.dtype), self_collision.astype(elbow_pos.dtype)
 
 
-def target_from_uniform(u, xp: ModuleType):
+TARGET_ELEVATIONS = ("volume", "angle")
+
+
+def target_from_uniform(u, xp: ModuleType, elevation: str = "volume"):
     """Maps uniform samples u (..., 3) in [0, 1) to targets (..., 3) in metres.
 
     Spherical coordinates about the shoulder: the radius uniform in volume over
-    [TARGET_R_MIN, TARGET_R_MAX], the azimuth uniform over the circle, and the sine of the
-    elevation uniform between the lowest elevation that keeps the target TARGET_MIN_HEIGHT
-    above the floor and TARGET_MAX_ELEVATION.
+    [TARGET_R_MIN, TARGET_R_MAX], the azimuth uniform over the circle, and the elevation
+    between the lowest one that keeps the target TARGET_MIN_HEIGHT above the floor and
+    TARGET_MAX_ELEVATION. ``elevation="volume"`` (the task's distribution, used by every
+    evaluation) draws its sine uniformly, so that targets are uniform in the shell's volume
+    and their density falls as cos(elevation) towards the top; ``"angle"`` draws the angle
+    itself uniformly, which gives the highest targets about twice the share (a training
+    option for a policy that must also hold near the top of the shell).
     """
+    if elevation not in TARGET_ELEVATIONS:
+        raise ValueError(f"elevation must be one of {', '.join(TARGET_ELEVATIONS)}, got {elevation!r}")
     r3 = TARGET_R_MIN**3 + u[..., 0] * (TARGET_R_MAX**3 - TARGET_R_MIN**3)
     r = r3 ** (1.0 / 3.0)
     sin_low = xp.maximum((TARGET_MIN_HEIGHT - SHOULDER[2]) / r, -1.0)
-    sin_el = sin_low + u[..., 1] * (math.sin(TARGET_MAX_ELEVATION) - sin_low)
+    if elevation == "volume":
+        sin_el = sin_low + u[..., 1] * (math.sin(TARGET_MAX_ELEVATION) - sin_low)
+    else:
+        el_low = xp.arcsin(sin_low)
+        sin_el = xp.sin(el_low + u[..., 1] * (TARGET_MAX_ELEVATION - el_low))
     cos_el = xp.sqrt(xp.maximum(1.0 - sin_el**2, 0.0))
     az = (2.0 * u[..., 2] - 1.0) * math.pi
     offset = xp.stack([r * cos_el * xp.cos(az), r * cos_el * xp.sin(az), r * sin_el], axis=-1)

@@ -57,6 +57,7 @@ HYPERPARAMETERS = (
 )
 LOOP_MODES = ("unroll", "scan")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
+TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +116,9 @@ class TrainConfig:
     """Fresh random targets per evaluation."""
     stop_success: float = 0.0
     """Stop once an evaluation reaches this reached and held rate (0: never)."""
+    stop_confirm: bool = False
+    """Before stopping (and before counting a first success), evaluate again on as many fresh targets;
+    both evaluations must reach the rate, so that one lucky draw does not end a run."""
     checkpoint_every: int = 8
     """Chunks between checkpoints (the last one is always written)."""
     time_budget_s: float = 0.0
@@ -125,6 +129,9 @@ class TrainConfig:
     """Steps per episode before truncation."""
     target_motion: str = "fixed"
     """Training targets: 'fixed' per episode, or moving within one ('jumps', 'glides'); evaluation keeps them fixed."""
+    target_elevation: str = "volume"
+    """Training targets' elevation: 'volume' (uniform in the shell's volume, the task's) or 'angle'
+    (uniform in angle: about twice the share near the top); evaluation keeps 'volume'."""
     matmul_precision: str = "highest"
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
     network_precision: str = "highest"
@@ -167,6 +174,8 @@ class TrainConfig:
             errors.append(f"actor must be 'snn' or 'mlp', got {self.actor!r}")
         if self.target_motion not in TARGET_MOTIONS:
             errors.append(f"target_motion must be 'fixed', 'jumps' or 'glides', got {self.target_motion!r}")
+        if self.target_elevation not in TARGET_ELEVATIONS:
+            errors.append(f"target_elevation must be 'volume' or 'angle', got {self.target_elevation!r}")
         if self.reset not in ("zero", "subtract"):
             errors.append(f"reset must be 'zero' or 'subtract', got {self.reset!r}")
         if self.updates_per_iter % self.policy_delay:

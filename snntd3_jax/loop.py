@@ -31,6 +31,7 @@ from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import ChunkMetrics, make_train
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
+CONFIRM_FOLD = 1  # a confirming evaluation's key: the evaluation's own, folded with this
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
 
 
@@ -277,6 +278,14 @@ def run_training(
                 record = {"chunk": chunk, "env_steps": row["env_steps"], "wall_s": row["wall_s"], "train_s": row["train_s"], **summary}
                 meta["evals"].append(record)
                 success, _ = _score(record)
+                if config.stop_confirm and success >= (config.stop_success or 0.95):
+                    start = time.perf_counter()
+                    confirm_key = jax.random.fold_in(jax.random.fold_in(eval_key, chunk), CONFIRM_FOLD)
+                    record["confirm"] = eval_fn(state.learner.actor_params, confirm_key).summary()
+                    meta["eval_s"] += time.perf_counter() - start
+                    success = _confirmed_score(record)
+                    echo(f"confirmation on fresh targets: reached {record['confirm']['reached_rate']:.3f}, "
+                         f"held {record['confirm']['held_rate']:.3f}")
                 if meta["first_success"] is None and success >= (config.stop_success or 0.95):
                     meta["first_success"] = record
                 if primary and _better(record, meta.get("best_eval")):
@@ -284,7 +293,8 @@ def run_training(
                     _replace_policy(run_dir / BEST_POLICY, config, state.learner.actor_params, {"best_eval": record})
                 if config.stop_success > 0 and success >= config.stop_success:
                     stop["requested"] = True
-                    echo(f"evaluation: reached and held both >= {config.stop_success} (lower of the two {success:.3f}): stopping")
+                    checked = " in both evaluations" if "confirm" in record else ""
+                    echo(f"evaluation: reached and held both >= {config.stop_success}{checked} (lowest {success:.3f}): stopping")
             if logger is not None:
                 logger.row(row)
                 echo(_progress_line(config, chunk, row))
@@ -324,6 +334,12 @@ def run_training(
 def _score(record: dict[str, Any]) -> tuple[float, float]:
     """What "best" means for an evaluation: the lower of reached and held first, then held."""
     return min(record["reached_rate"], record["held_rate"]), record["held_rate"]
+
+
+def _confirmed_score(record: dict[str, Any]) -> float:
+    """The lower rate over an evaluation and its confirmation (``record["confirm"]``), if any."""
+    confirm = record.get("confirm")
+    return min(_score(record)[0], _score(confirm)[0]) if confirm else _score(record)[0]
 
 
 def _better(record: dict[str, Any], best: dict[str, Any] | None) -> bool:
