@@ -158,10 +158,16 @@ def run_throughput(args, out: Path) -> None:
              "--iters-per-chunk", args.iters_per_chunk, "--json", out / "throughput.json"), out, "throughput")
 
 
+def _compile_name(args) -> str:
+    return "compile_concurrent" if args.compile_concurrent else "compile"
+
+
 def run_compile(args, out: Path) -> None:
     levers = [w for lever in args.compile_levers for w in ("--lever", lever)]
-    _run(_py("benchmarks/compile_time.py", "--warm", "--num-envs", args.num_envs, *levers, "--json", out / "compile.json"),
-         out, "compile")
+    name = _compile_name(args)  # the sequential and the concurrent compiles are two files
+    concurrent = ["--concurrent"] if args.compile_concurrent else []
+    _run(_py("benchmarks/compile_time.py", "--warm", *concurrent, "--num-envs", args.num_envs, *levers,
+             "--json", out / f"{name}.json"), out, name)
 
 
 def _cache_state() -> str:
@@ -407,6 +413,11 @@ def headline_compile(data: dict) -> list[tuple]:
     if not cold or "total_s" not in cold:
         return []
     value = f"{cold['total_s']:.1f} s" + (f" / {warm['total_s']:.1f} s" if warm else "")
+    if data.get("concurrent"):  # compiled beside the other levers: slower than alone, so no target applies
+        cheap = [r for r in data["rows"] if r["phase"] == "cold" and r["chunk_s"] <= 1.05 * cold["chunk_s"]]
+        best = min(cheap, key=lambda r: r["total_s"])
+        return [(f"compile cold / warm, `compile_time.py --concurrent`, {data.get('num_envs', '?')} envs, default "
+                 f"(fastest cold lever within 5% run time: {best['variant']}, {best['total_s']:.1f} s)", value, "-", "-")]
     ok = cold["total_s"] <= 60 and (warm is None or warm["total_s"] <= 10)
     return [(f"compile cold / warm, `compile_time.py`, {data.get('num_envs', '?')} envs", value, "<= 60 s / <= 10 s",
              _met(ok))]
@@ -562,7 +573,7 @@ STAGES: dict[str, Stage] = {
     "throughput": Stage("train_throughput.py: train step at 256 / 1,024 / 4,096 envs, SAN and MLP", run_throughput,
                         "train_throughput:render_markdown", headline=headline_throughput),
     "compile": Stage("compile_time.py --warm: cold and warm persistent-cache compile", run_compile,
-                     "compile_time:render_markdown", headline=headline_compile),
+                     "compile_time:render_markdown", headline=headline_compile, output=_compile_name),
     "success": Stage("train.py --stop-success 0.95 for each of --seeds (SAN)", run_success, render_success,
                      {"compile": render_success_compile, "curve": render_success_curve}, headline_success),
     "mlp": Stage("the same for the MLP actor, first seed, same budget", run_mlp, output="success"),
@@ -786,6 +797,8 @@ def _parser() -> argparse.ArgumentParser:
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
     parser.add_argument("--compile-levers", nargs="+", default=["default"], metavar="LEVER",
                         help="compile stage: levers of benchmarks/compile_time.py (the first is the run-time reference)")
+    parser.add_argument("--compile-concurrent", action="store_true",
+                        help="compile stage: compile the levers at the same time, one process each (compile_concurrent.json)")
     parser.add_argument("--recipe-candidates", nargs="+", default=["default", "n3_1024_noise"],
                         help="recipe stage: candidates of benchmarks/recipe_probe.py")
     parser.add_argument("--recipe-budget-s", type=float, default=60, help="recipe stage: seconds of training per run")
