@@ -19,7 +19,7 @@ from snntd3_jax.config import TrainConfig
 
 CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": ("unroll", "scan"),
            "time_loop": ("unroll", "scan"), "target_motion": ("fixed", "jumps", "glides"),
-           "target_elevation": ("volume", "angle")}
+           "target_elevation": ("volume", "angle"), "start_poses": ("task", "wide")}
 
 
 def _bool(text: str) -> bool:

@@ -152,11 +152,13 @@ class Reacher3D:
         hold_steps: tuple[int, int] = (100, 200),
         glide_steps: tuple[int, int] = (80, 150),
         target_elevation: str = "volume",
+        start_poses: str = "task",
     ):
         """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
         before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
-        how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``)."""
+        how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``);
+        ``start_poses``: "task" (the task's start poses) or "wide" (``task.wide_start_qpos_from_uniform``)."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
@@ -165,11 +167,14 @@ class Reacher3D:
             raise ValueError(f"target_motion must be one of {', '.join(TARGET_MOTIONS)}, got {target_motion!r}")
         if target_elevation not in task.TARGET_ELEVATIONS:
             raise ValueError(f"target_elevation must be one of {', '.join(task.TARGET_ELEVATIONS)}, got {target_elevation!r}")
+        if start_poses not in task.START_POSES:
+            raise ValueError(f"start_poses must be one of {', '.join(task.START_POSES)}, got {start_poses!r}")
         for name, (low, high) in (("hold_steps", hold_steps), ("glide_steps", glide_steps)):
             if not 1 <= int(low) <= int(high):
                 raise ValueError(f"{name} must be (low, high) with 1 <= low <= high, got {(low, high)}")
         self.target_motion = target_motion
         self.target_elevation = target_elevation
+        self.start_poses = start_poses
         self.hold_steps = (int(hold_steps[0]), int(hold_steps[1]))
         self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
@@ -185,6 +190,8 @@ class Reacher3D:
         """A new episode: random collision-free start at rest, random target."""
         key, k_pose, k_target = jax.random.split(key, 3)
         qpos = task.start_qpos_from_uniform(jax.random.uniform(k_pose, (3,)), jnp)
+        if self.start_poses == "wide":
+            qpos = task.wide_start_qpos_from_uniform(jax.random.uniform(jax.random.fold_in(k_pose, 1), (3,)), qpos, jnp)
         target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp, self.target_elevation)
         return self.reset_to(qpos, jnp.zeros(3), target, key)
 

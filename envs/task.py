@@ -67,6 +67,13 @@ DELTA_SCALE = 20.0
 # free of collisions (tests/test_task.py checks it).
 START_SHOULDER = (-1.2, -0.2)
 START_ELBOW = (-0.6, 0.6)
+# Wide start poses (a training option): the upper arm anywhere from its upper joint limit to a
+# little below the horizontal, the elbow bent either way up to 2.2 rad, so that training also
+# starts from the bent postures that reaching leaves the arm in (for instance elbow up against
+# the shoulder's limit, from which targets above about 56 degrees need another posture).
+WIDE_START_SHOULDER = (-1.9, 0.3)
+WIDE_START_ELBOW = (-2.2, 2.2)
+START_POSES = ("task", "wide")
 
 
 def link_direction(yaw, pitch, xp: ModuleType):
@@ -180,6 +187,18 @@ def start_qpos_from_uniform(u, xp: ModuleType):
     shoulder = START_SHOULDER[0] + u[..., 1] * (START_SHOULDER[1] - START_SHOULDER[0])
     elbow = START_ELBOW[0] + u[..., 2] * (START_ELBOW[1] - START_ELBOW[0])
     return xp.stack([yaw, shoulder, elbow], axis=-1)
+
+
+def wide_start_qpos_from_uniform(u, fallback, xp: ModuleType):
+    """Maps uniform samples u (..., 3) in [0, 1) to a pose (..., 3) over the wide start ranges;
+    where that pose has a collision flag, ``fallback`` (..., 3), a pose of the task's starts."""
+    yaw = (2.0 * u[..., 0] - 1.0) * math.pi
+    shoulder = WIDE_START_SHOULDER[0] + u[..., 1] * (WIDE_START_SHOULDER[1] - WIDE_START_SHOULDER[0])
+    elbow = WIDE_START_ELBOW[0] + u[..., 2] * (WIDE_START_ELBOW[1] - WIDE_START_ELBOW[0])
+    wide = xp.stack([yaw, shoulder, elbow], axis=-1)
+    ground, self_collision = collision_flags(wide, xp)
+    clear = (xp.maximum(ground, self_collision) == 0)[..., None]
+    return xp.where(clear, wide, fallback)
 
 
 def observation(qpos, qvel, target, fingertip, ground, self_collision, reached, xp: ModuleType):

@@ -86,11 +86,14 @@ class Trainer:
     def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
         self.config = config
         self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius,
-                                    target_motion=config.target_motion, target_elevation=config.target_elevation)
-        # Evaluation is the paper's metric, on fixed targets drawn uniformly in volume, whatever
-        # the training targets do.
+                                    target_motion=config.target_motion, target_elevation=config.target_elevation,
+                                    start_poses=config.start_poses)
+        # Evaluation is the paper's metric, on fixed targets drawn uniformly in volume from the
+        # task's start poses, whatever the training episodes do.
         self.eval_env = self.env
-        if (getattr(self.env, "target_motion", "fixed"), getattr(self.env, "target_elevation", "volume")) != ("fixed", "volume"):
+        training = tuple(getattr(self.env, name, default) for name, default in
+                         (("target_motion", "fixed"), ("target_elevation", "volume"), ("start_poses", "task")))
+        if training != ("fixed", "volume", "task"):
             self.eval_env = Reacher3D(episode_length=self.env.episode_length, success_radius=self.env.success_radius)
         if config.share_env_step:
             shared = SharedStepEnv(self.env)
