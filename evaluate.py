@@ -27,6 +27,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
     p.add_argument("--policy-impl", choices=("jax", "numpy"), default="numpy",
                    help="classic backend and IMU replay: the plain numpy forward pass (default, fastest at batch 1 on a CPU) or JAX")
+    p.add_argument("--start-poses", choices=("task", "wide"), default="task",
+                   help="random targets: start poses, the task's or bent ones over most of the joint ranges (default: task)")
     p.add_argument("--success-radius", type=float, default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
@@ -120,7 +122,7 @@ def evaluate_random_targets(policy, args) -> dict:
     from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy, visited_observations
 
     radius = args.success_radius or policy.config.success_radius
-    env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius)
+    env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius, start_poses=args.start_poses)
     # the energy proxy (and, on MJX, the timing) over states the policy visits on this seed's targets
     observations = visited_observations(
         env, policy.apply, min(args.episodes, 1000), min(100, policy.config.episode_length), args.seed
@@ -133,7 +135,8 @@ def evaluate_random_targets(policy, args) -> dict:
         device = jax.devices()[0].device_kind
     else:
         act = policy.numpy_policy() if args.policy_impl == "numpy" else policy
-        metrics, call_s = evaluate_classic(act, args.seed, args.episodes, Reacher3DEnv(episode_length=policy.config.episode_length, success_radius=radius))
+        classic = Reacher3DEnv(episode_length=policy.config.episode_length, success_radius=radius, start_poses=args.start_poses)
+        metrics, call_s = evaluate_classic(act, args.seed, args.episodes, classic)
         device = "cpu (numpy)" if args.policy_impl == "numpy" else jax.devices()[0].device_kind
     energy = energy_report(policy, observations)
     results = {
@@ -141,6 +144,7 @@ def evaluate_random_targets(policy, args) -> dict:
         "backend": args.backend,
         "actor": policy.config.actor,
         "seed": args.seed,
+        "start_poses": args.start_poses,
         "success_radius_m": radius,
         **metrics.summary(),
         "exec_time_ms_median": float(np.median(call_s) * 1e3),

@@ -66,9 +66,13 @@ class Reacher3DEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
+        start_poses: str = "task",
     ):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if start_poses not in task.START_POSES:
+            raise ValueError(f"start_poses must be one of {', '.join(task.START_POSES)}, got {start_poses!r}")
+        self.start_poses = start_poses
         self.model = load_model(xml_path)
         self.data = mujoco.MjData(self.model)
         self.episode_length = int(episode_length)
@@ -127,6 +131,8 @@ class Reacher3DEnv(gym.Env):
         u_pose, u_target = self.np_random.random(3), self.np_random.random(3)
         qpos = task.start_qpos_from_uniform(u_pose, np)
         target = task.target_from_uniform(u_target, np)
+        if self.start_poses == "wide":  # drawn after the target, so that the targets stay those of "task"
+            qpos = task.wide_start_qpos_from_uniform(self.np_random.random(3), qpos, np)
         obs = self.reset_to(qpos, np.zeros(3), target)
         return obs, self._info(float(np.linalg.norm(self.target - self.fingertip())))
 

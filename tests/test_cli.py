@@ -52,6 +52,18 @@ def test_train_then_evaluate_cli(trained_run, tmp_path):
     assert figures["episodes"] == 4 and figures["exec_time_ms_median"] > 0
 
 
+def test_evaluate_from_wide_start_poses(trained_run, tmp_path):
+    out, _ = trained_run
+    result = tmp_path / "wide.json"
+    evaluate = run_cli("evaluate.py", "--checkpoint", str(out), "--episodes", "3", "--backend", "classic",
+                       "--start-poses", "wide", "--json", str(result))
+    assert evaluate.returncode == 0, evaluate.stderr
+    figures = json.loads(result.read_text())
+    assert figures["start_poses"] == "wide" and figures["episodes"] == 3
+    refused = run_cli("evaluate.py", "--checkpoint", str(out), "--start-poses", "bent")
+    assert refused.returncode == 2 and "Traceback" not in refused.stderr
+
+
 def test_train_help_documents_every_option():
     result = run_cli("train.py", "--help")
     assert result.returncode == 0

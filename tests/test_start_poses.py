@@ -67,3 +67,19 @@ def test_bad_start_poses_are_refused_and_evaluation_keeps_the_tasks():
         tiny_config(start_poses="everywhere")
     trainer = make_train(tiny_config(start_poses="wide"))
     assert trainer.env.start_poses == "wide" and trainer.eval_env.start_poses == "task"
+
+
+def test_classic_env_draws_wide_poses_with_the_same_targets():
+    from envs import Reacher3DEnv
+
+    plain, wide = Reacher3DEnv(), Reacher3DEnv(start_poses="wide")
+    elbows = []
+    for seed in range(200):
+        plain.reset(seed=seed)
+        obs, _ = wide.reset(seed=seed)
+        np.testing.assert_array_equal(plain.target, wide.target)
+        assert obs[15] == 0 and obs[16] == 0  # no collision flag at the start
+        elbows.append(wide.data.qpos[2])
+    assert np.abs(elbows).max() > 1.5 > task.START_ELBOW[1]
+    with pytest.raises(ValueError, match="start_poses"):
+        Reacher3DEnv(start_poses="everywhere")
