@@ -15,11 +15,10 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from snntd3_jax.config import TrainConfig
+from snntd3_jax.config import LOOP_MODES, START_POSES, TARGET_ELEVATIONS, TARGET_MOTIONS, TrainConfig
 
-CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": ("unroll", "scan"),
-           "time_loop": ("unroll", "scan"), "target_motion": ("fixed", "jumps", "glides"),
-           "target_elevation": ("volume", "angle"), "start_poses": ("task", "wide")}
+CHOICES = {"actor": ("snn", "mlp"), "reset": ("zero", "subtract"), "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES,
+           "target_motion": TARGET_MOTIONS, "target_elevation": TARGET_ELEVATIONS, "start_poses": START_POSES}
 
 
 def _bool(text: str) -> bool:
