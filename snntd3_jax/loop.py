@@ -278,7 +278,8 @@ def run_training(
                 record = {"chunk": chunk, "env_steps": row["env_steps"], "wall_s": row["wall_s"], "train_s": row["train_s"], **summary}
                 meta["evals"].append(record)
                 success, _ = _score(record)
-                if config.stop_confirm and success >= (config.stop_success or 0.95):
+                target = config.stop_success or 0.95  # what counts as a first success
+                if config.stop_confirm and success >= target:
                     start = time.perf_counter()
                     confirm_key = jax.random.fold_in(jax.random.fold_in(eval_key, chunk), CONFIRM_FOLD)
                     record["confirm"] = eval_fn(state.learner.actor_params, confirm_key).summary()
@@ -286,7 +287,7 @@ def run_training(
                     success = _confirmed_score(record)
                     echo(f"confirmation on fresh targets: reached {record['confirm']['reached_rate']:.3f}, "
                          f"held {record['confirm']['held_rate']:.3f}")
-                if meta["first_success"] is None and success >= (config.stop_success or 0.95):
+                if meta["first_success"] is None and success >= target:
                     meta["first_success"] = record
                 if primary and _better(record, meta.get("best_eval")):
                     meta["best_eval"] = record
