@@ -532,6 +532,21 @@ def headline_sim2sim(data: dict) -> list[tuple]:
              f"{m['held_rate']:.3f} / {c['held_rate']:.3f}, same in {a['held_same_rate']:.3f}", "-", "-")]
 
 
+def headline_posture(data: dict) -> list[tuple]:
+    """The first policy, over the elevations its elbow-up pose cannot reach: held from that pose and from rest."""
+    radius_mm = 1e3 * data["success_radius_m"]
+    high = {q["elevation_deg"] for q in data["poses"] if q["elbow_up_start_mm"] > radius_mm}
+    first = data["rows"][0]["policy"] if data["rows"] else None
+    rows = [r for r in data["rows"] if r["policy"] == first and r["elevation_deg"] in high]
+    if not rows:
+        return []
+    held = {start: (sum(r["held"] for r in rows if r["start"] == start),
+                    sum(r["episodes"] for r in rows if r["start"] == start)) for start in ("elbow_up", "rest")}
+    span = f"{min(high):g}-{max(high):g} deg" if len(high) > 1 else f"{min(high):g} deg"
+    return [(f"targets at {span} held, from the elbow-up posture / from rest ({first})",
+             f"{held['elbow_up'][0]}/{held['elbow_up'][1]} / {held['rest'][0]}/{held['rest'][1]}", "-", "-")]
+
+
 def headline_broad(data: dict) -> list[tuple]:
     means = data["decimations"].get("point", next(iter(data["decimations"].values())))["mean"]
     ref = f" (VQF {means['vqf']:.2f})" if "vqf" in means else ""
@@ -606,6 +621,10 @@ STAGES: dict[str, Stage] = {
                     headline=headline_recipe, opt_in=True),
     "peers": Stage("peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
                    "only when named)", run_peers, "peers:render_markdown", headline=headline_peers, opt_in=True),
+    "posture": Stage("posture_trap.py: the released SAN on high targets from the elbow-up posture and from rest",
+                     runs("benchmarks/posture_trap.py", "--checkpoint", f"release={CHECKPOINT}", "--json", "{json}",
+                          name="posture"),
+                     "posture_trap:render_markdown", headline=headline_posture),
     "broad": Stage("imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
                    "imu_broad:render_markdown", headline=headline_broad),
 }

@@ -390,3 +390,13 @@ def test_sb3_stages_probe_settings_and_run_only_when_named(run_all, stored, tmp_
     assert run_all.STAGES["baseline"].opt_in and run_all.STAGES["sb3_control"].opt_in
     text = run_all.render_block("sb3_control", stored["sb3_control"])
     assert "| 1 | Reacher3D-v0 | 90.0 | 8,100 | 90 s | 3 |" in text and "medians: 0.90." in text
+
+
+def test_posture_table_and_headline_carry_the_stored_numbers(run_all, stored):
+    block = run_all.render_block("posture", stored["posture"])
+    assert "| `release` | elbow_up | 55 deg | 2/2 | 2/2 | 0.5 mm | 0.00 s |" in block
+    assert "| `release` | elbow_up | 60 deg | 0/2 | 0/2 | 7.0 mm | - |" in block
+    assert "| 60 deg | -3.14, -1.90, 1.68 | 7.7 mm |" in block
+    # only 60 deg lies beyond the elbow-up pose's reach (7.7 mm > 5 mm); 55 deg is reached from both
+    assert run_all.headline_posture(stored["posture"]) == [
+        ("targets at 60 deg held, from the elbow-up posture / from rest (release)", "0/2 / 2/2", "-", "-")]

@@ -1,0 +1,206 @@
+#!/usr/bin/env python3
+"""High targets from the elbow-up posture: does a policy change posture to reach them?
+
+The holds that the released SAN fails on synthetic IMU streams have their targets near the
+top of the stream's range (58-60 degrees of elevation at 0.135 m), and in each the arm sits
+with the elbow bent up and the shoulder at its joint limit. Above about 56.5 degrees that
+posture cannot reach the target; the arm must swing into another one. This script puts the
+arm there directly: for each target (elevation x azimuth, at ``--radius``) it starts the
+classic ``Reacher3D-v0`` from
+
+- ``elbow_up``: the pose nearest the target with the elbow bent up (elbow >= 0) and the arm's
+  plane through the target, within the joint limits (the posture of the failed holds);
+- ``rest``: the middle of the task's start poses, turned towards the target (control);
+
+and runs each policy for ``--steps`` control steps. A target counts as reached when the
+fingertip comes within the success radius, and as held after HOLD_STEPS steps in a row there.
+
+    python benchmarks/posture_trap.py --checkpoint release=checkpoints/reacher3d_snn --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from _tables import fixed, markdown_table, show_and_save
+
+DEFAULT_ELEVATIONS = (50.0, 55.0, 57.0, 58.5, 60.0)
+STARTS = ("elbow_up", "rest")
+
+
+def planar_tip(shoulder, elbow, link1: float, offset: float):
+    """Fingertip (horizontal, vertical) offsets from the shoulder in the arm's plane."""
+    h = link1 * np.cos(shoulder) + offset * np.cos(shoulder + elbow)
+    v = -(link1 * np.sin(shoulder) + offset * np.sin(shoulder + elbow))
+    return h, v
+
+
+def elbow_up_pose(target, shoulder_range, elbow_max: float, step: float = 0.002):
+    """(qpos (3,), distance m): the pose nearest ``target`` with elbow >= 0, yaw towards it.
+
+    A grid over shoulder (within ``shoulder_range``) and elbow (0 to ``elbow_max``) in the
+    vertical plane through the target, refined once at a tenth of ``step``.
+    """
+    from envs import task
+
+    rel = np.asarray(target, dtype=np.float64) - np.asarray(task.SHOULDER)
+    yaw = math.atan2(rel[1], rel[0])
+    goal = np.array([math.hypot(rel[0], rel[1]), rel[2]])
+    lo, hi = shoulder_range
+    centre, half = ((lo + hi) / 2, (elbow_max / 2)), ((hi - lo) / 2, elbow_max / 2)
+    for grid in (step, step / 10):
+        s = np.arange(centre[0] - half[0], centre[0] + half[0] + grid / 2, grid).clip(lo, hi)
+        e = np.arange(centre[1] - half[1], centre[1] + half[1] + grid / 2, grid).clip(0.0, elbow_max)
+        S, E = np.meshgrid(s, e, indexing="ij")
+        h, v = planar_tip(S, E, task.LINK1_LENGTH, task.FINGERTIP_OFFSET)
+        d = np.hypot(h - goal[0], v - goal[1])
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        centre, half = (S[i, j], E[i, j]), (10 * grid, 10 * grid)
+    qpos = np.array([yaw, centre[0], centre[1]])
+    _, tip = task.forward_kinematics(qpos, np)
+    return qpos, float(np.linalg.norm(tip - np.asarray(target)))
+
+
+def rest_pose(target):
+    """The middle of the task's start poses, turned towards ``target``."""
+    from envs import task
+
+    rel = np.asarray(target, dtype=np.float64) - np.asarray(task.SHOULDER)
+    return np.array([math.atan2(rel[1], rel[0]), sum(task.START_SHOULDER) / 2, sum(task.START_ELBOW) / 2])
+
+
+def target_at(elevation_deg: float, azimuth: float, radius: float):
+    from envs import task
+
+    el = math.radians(elevation_deg)
+    return np.asarray(task.SHOULDER) + radius * np.array(
+        [math.cos(el) * math.cos(azimuth), math.cos(el) * math.sin(azimuth), math.sin(el)])
+
+
+def run_episode(env, policy, qpos, target, steps: int) -> dict:
+    """One episode from ``qpos`` at rest: closest approach, first step within the radius, held."""
+    obs = env.reset_to(qpos, np.zeros(3), target)
+    closest, first, held_at = math.inf, None, None
+    for t in range(steps):
+        obs, _, terminated, _, info = env.step(policy(obs))
+        closest = min(closest, info["distance"])
+        if first is None and info["distance"] < env.success_radius:
+            first = t
+        if held_at is None and info["held"]:
+            held_at = t
+        if terminated:
+            break
+    return {"closest_mm": 1e3 * closest, "first_within_step": first, "held_step": held_at}
+
+
+def summarise(episodes: list[dict]) -> dict:
+    reached = [e for e in episodes if e["first_within_step"] is not None]
+    return {
+        "episodes": len(episodes),
+        "reached": len(reached),
+        "held": sum(e["held_step"] is not None for e in episodes),
+        "closest_mm_median": float(np.median([e["closest_mm"] for e in episodes])),
+        "first_within_s_median": (float(np.median([e["first_within_step"] for e in reached])) * 0.01
+                                  if reached else None),
+    }
+
+
+def parse_checkpoint(text: str) -> tuple[str, Path]:
+    label, sep, path = text.partition("=")
+    if not sep:
+        label, path = Path(text).name, text
+    if not label or not path:
+        raise argparse.ArgumentTypeError(f"expected LABEL=PATH or PATH, got {text!r}")
+    return label, Path(path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    p.add_argument("--checkpoint", type=parse_checkpoint, action="append", required=True,
+                   metavar="[LABEL=]PATH", help="a policy (repeat for several)")
+    p.add_argument("--elevations", type=float, nargs="+", default=list(DEFAULT_ELEVATIONS),
+                   help=f"target elevations, degrees ({' '.join(f'{e:g}' for e in DEFAULT_ELEVATIONS)})")
+    p.add_argument("--azimuths", type=int, default=8, help="targets per elevation, evenly around the base (8)")
+    p.add_argument("--radius", type=float, default=None, help="target distance from the shoulder, m "
+                   "(default: the IMU replay's, 0.135)")
+    p.add_argument("--steps", type=int, default=300, help="control steps per episode (300: 3 s)")
+    p.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = p.parse_args(argv)
+    if args.azimuths < 1 or args.steps < 1:
+        p.error("--azimuths and --steps must be >= 1")
+    if any(not -90 < e < 90 for e in args.elevations):
+        p.error("--elevations must be between -90 and 90 degrees")
+
+    from envs import task
+    from envs.classic import Reacher3DEnv
+    from envs.model import load_model
+    from snntd3_jax.checkpoint import CheckpointError
+    from snntd3_jax.imu.mapping import DEFAULT_RADIUS
+    from snntd3_jax.policy import load_policy
+
+    radius = DEFAULT_RADIUS if args.radius is None else args.radius
+    if not task.TARGET_R_MIN <= radius <= task.REACH:
+        p.error(f"--radius must be within {task.TARGET_R_MIN}-{task.REACH} m")
+    model = load_model()
+    shoulder_range = tuple(float(x) for x in model.joint("shoulder").range)
+    elbow_max = float(model.joint("elbow").range[1])
+    policies = {}
+    for label, path in args.checkpoint:
+        try:
+            policies[label] = load_policy(path).numpy_policy()
+        except CheckpointError as err:
+            print(f"posture_trap.py: error: {err}", file=sys.stderr)
+            return 2
+
+    env = Reacher3DEnv()
+    azimuths = [2 * math.pi * k / args.azimuths - math.pi for k in range(args.azimuths)]
+    rows, poses = [], []
+    for elevation in args.elevations:
+        targets = [target_at(elevation, az, radius) for az in azimuths]
+        ups = [elbow_up_pose(t, shoulder_range, elbow_max) for t in targets]
+        poses.append({"elevation_deg": elevation, "elbow_up_qpos": [round(float(x), 4) for x in ups[0][0]],
+                      "elbow_up_start_mm": 1e3 * float(np.median([d for _, d in ups]))})
+        for label, policy in policies.items():
+            for start in STARTS:
+                starts = [q for q, _ in ups] if start == "elbow_up" else [rest_pose(t) for t in targets]
+                episodes = [run_episode(env, policy, q, t, args.steps) for q, t in zip(starts, targets)]
+                rows.append({"policy": label, "start": start, "elevation_deg": elevation, **summarise(episodes)})
+                print(f"  {label} {start} {elevation:g} deg: reached {rows[-1]['reached']}/{len(episodes)}, "
+                      f"held {rows[-1]['held']}", file=sys.stderr, flush=True)
+    results = {
+        "checkpoints": {label: str(path) for label, path in args.checkpoint},
+        "radius_m": radius, "azimuths": args.azimuths, "steps": args.steps, "control_dt_s": task.CONTROL_DT,
+        "success_radius_m": env.success_radius, "hold_steps": task.HOLD_STEPS,
+        "shoulder_range": shoulder_range, "poses": poses, "rows": rows, "host": platform.node(),
+    }
+    show_and_save(results, render_markdown, args.json)
+    return 0
+
+
+def render_markdown(s: dict) -> str:
+    """Per policy, start posture and elevation: targets reached and held, closest approach."""
+    head = (f"Targets at {1e3 * s['radius_m']:.0f} mm from the shoulder, {s['azimuths']} azimuths per elevation, "
+            f"{s['steps']} steps ({s['steps'] * s['control_dt_s']:g} s) from rest in each posture; classic MuJoCo. "
+            f"`elbow_up`: the nearest pose with the elbow bent up, shoulder range {s['shoulder_range'][0]:g} to "
+            f"{s['shoulder_range'][1]:g} rad; `rest`: the middle of the task's start poses.")
+    poses = markdown_table(["elevation", "elbow-up pose nearest the target (yaw, shoulder, elbow; first azimuth)",
+                            "its distance to the target"],
+                           [[f"{q['elevation_deg']:g} deg", ", ".join(f"{x:.2f}" for x in q["elbow_up_qpos"]),
+                             fixed(q["elbow_up_start_mm"], ".1f", " mm")] for q in s["poses"]], "lrr")
+    table = markdown_table(
+        ["policy", "start", "elevation", "reached", "held", "closest approach, median", "first within, median"],
+        [[f"`{r['policy']}`", r["start"], f"{r['elevation_deg']:g} deg", f"{r['reached']}/{r['episodes']}",
+          f"{r['held']}/{r['episodes']}", fixed(r["closest_mm_median"], ".1f", " mm"),
+          fixed(r["first_within_s_median"], ".2f", " s")] for r in s["rows"]], "lllrrrr")
+    return "\n\n".join([head, poses, table])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
