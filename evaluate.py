@@ -27,8 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
     p.add_argument("--policy-impl", choices=("jax", "numpy"), default="numpy",
                    help="classic backend and IMU replay: the plain numpy forward pass (default, fastest at batch 1 on a CPU) or JAX")
-    p.add_argument("--start-poses", choices=("task", "wide"), default="task",
-                   help="random targets: start poses, the task's or bent ones over most of the joint ranges (default: task)")
+    p.add_argument("--start-poses", choices=("task", "wide", "elbow_up"), default="task",
+                   help="random targets: start poses, the task's, bent ones over most of the joint ranges, or for half "
+                        "the episodes the elbow-up pose nearest the target (default: task)")
     p.add_argument("--success-radius", type=float, default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")

@@ -9,7 +9,8 @@ arm there directly: for each target (elevation x azimuth, at ``--radius``) it st
 classic ``Reacher3D-v0`` from
 
 - ``elbow_up``: the pose nearest the target with the elbow bent up (elbow >= 0) and the arm's
-  plane through the target, within the joint limits (the posture of the failed holds);
+  plane through the target, within the joint limits (``envs.task.elbow_up_qpos``; the posture
+  of the failed holds);
 - ``rest``: the middle of the task's start poses, turned towards the target (control);
 
 and runs each policy for ``--steps`` control steps. A target counts as reached when the
@@ -32,39 +33,6 @@ from _tables import fixed, markdown_table, show_and_save
 
 DEFAULT_ELEVATIONS = (50.0, 55.0, 57.0, 58.5, 60.0)
 STARTS = ("elbow_up", "rest")
-
-
-def planar_tip(shoulder, elbow, link1: float, offset: float):
-    """Fingertip (horizontal, vertical) offsets from the shoulder in the arm's plane."""
-    h = link1 * np.cos(shoulder) + offset * np.cos(shoulder + elbow)
-    v = -(link1 * np.sin(shoulder) + offset * np.sin(shoulder + elbow))
-    return h, v
-
-
-def elbow_up_pose(target, shoulder_range, elbow_max: float, step: float = 0.002):
-    """(qpos (3,), distance m): the pose nearest ``target`` with elbow >= 0, yaw towards it.
-
-    A grid over shoulder (within ``shoulder_range``) and elbow (0 to ``elbow_max``) in the
-    vertical plane through the target, refined once at a tenth of ``step``.
-    """
-    from envs import task
-
-    rel = np.asarray(target, dtype=np.float64) - np.asarray(task.SHOULDER)
-    yaw = math.atan2(rel[1], rel[0])
-    goal = np.array([math.hypot(rel[0], rel[1]), rel[2]])
-    lo, hi = shoulder_range
-    centre, half = ((lo + hi) / 2, (elbow_max / 2)), ((hi - lo) / 2, elbow_max / 2)
-    for grid in (step, step / 10):
-        s = np.arange(centre[0] - half[0], centre[0] + half[0] + grid / 2, grid).clip(lo, hi)
-        e = np.arange(centre[1] - half[1], centre[1] + half[1] + grid / 2, grid).clip(0.0, elbow_max)
-        S, E = np.meshgrid(s, e, indexing="ij")
-        h, v = planar_tip(S, E, task.LINK1_LENGTH, task.FINGERTIP_OFFSET)
-        d = np.hypot(h - goal[0], v - goal[1])
-        i, j = np.unravel_index(np.argmin(d), d.shape)
-        centre, half = (S[i, j], E[i, j]), (10 * grid, 10 * grid)
-    qpos = np.array([yaw, centre[0], centre[1]])
-    _, tip = task.forward_kinematics(qpos, np)
-    return qpos, float(np.linalg.norm(tip - np.asarray(target)))
 
 
 def rest_pose(target):
@@ -140,7 +108,6 @@ def main(argv: list[str] | None = None) -> int:
 
     from envs import task
     from envs.classic import Reacher3DEnv
-    from envs.model import load_model
     from snntd3_jax.checkpoint import CheckpointError
     from snntd3_jax.imu.mapping import DEFAULT_RADIUS
     from snntd3_jax.policy import load_policy
@@ -148,9 +115,6 @@ def main(argv: list[str] | None = None) -> int:
     radius = DEFAULT_RADIUS if args.radius is None else args.radius
     if not task.TARGET_R_MIN <= radius <= task.REACH:
         p.error(f"--radius must be within {task.TARGET_R_MIN}-{task.REACH} m")
-    model = load_model()
-    shoulder_range = tuple(float(x) for x in model.joint("shoulder").range)
-    elbow_max = float(model.joint("elbow").range[1])
     policies = {}
     for label, path in args.checkpoint:
         try:
@@ -164,7 +128,8 @@ def main(argv: list[str] | None = None) -> int:
     rows, poses = [], []
     for elevation in args.elevations:
         targets = [target_at(elevation, az, radius) for az in azimuths]
-        ups = [elbow_up_pose(t, shoulder_range, elbow_max) for t in targets]
+        ups = [(q, float(np.linalg.norm(task.forward_kinematics(q, np)[1] - t)))
+               for q, t in ((task.elbow_up_qpos(t, np), t) for t in targets)]
         poses.append({"elevation_deg": elevation, "elbow_up_qpos": [round(float(x), 4) for x in ups[0][0]],
                       "elbow_up_start_mm": 1e3 * float(np.median([d for _, d in ups]))})
         for label, policy in policies.items():
@@ -178,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoints": {label: str(path) for label, path in args.checkpoint},
         "radius_m": radius, "azimuths": args.azimuths, "steps": args.steps, "control_dt_s": task.CONTROL_DT,
         "success_radius_m": env.success_radius, "hold_steps": task.HOLD_STEPS,
-        "shoulder_range": shoulder_range, "poses": poses, "rows": rows, "host": platform.node(),
+        "shoulder_range": [-task.SHOULDER_LIMIT, task.SHOULDER_LIMIT], "poses": poses, "rows": rows, "host": platform.node(),
     }
     show_and_save(results, render_markdown, args.json)
     return 0

@@ -158,7 +158,9 @@ class Reacher3D:
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
         before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
         how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``);
-        ``start_poses``: "task" (the task's start poses) or "wide" (``task.wide_start_qpos_from_uniform``)."""
+        ``start_poses``: "task" (the task's start poses), "wide" (``task.wide_start_qpos_from_uniform``)
+        or "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
+        elbow-up pose nearest their target)."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
@@ -190,9 +192,12 @@ class Reacher3D:
         """A new episode: random collision-free start at rest, random target."""
         key, k_pose, k_target = jax.random.split(key, 3)
         qpos = task.start_qpos_from_uniform(jax.random.uniform(k_pose, (3,)), jnp)
-        if self.start_poses == "wide":
-            qpos = task.wide_start_qpos_from_uniform(jax.random.uniform(jax.random.fold_in(k_pose, 1), (3,)), qpos, jnp)
         target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp, self.target_elevation)
+        u_alt = jax.random.uniform(jax.random.fold_in(k_pose, 1), (3,))
+        if self.start_poses == "wide":
+            qpos = task.wide_start_qpos_from_uniform(u_alt, qpos, jnp)
+        elif self.start_poses == "elbow_up":
+            qpos = task.elbow_up_start_qpos_from_uniform(u_alt, target, qpos, jnp)
         return self.reset_to(qpos, jnp.zeros(3), target, key)
 
     def reset_to(self, qpos, qvel, target, key: jax.Array | None = None) -> EnvState:

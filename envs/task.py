@@ -73,7 +73,15 @@ START_ELBOW = (-0.6, 0.6)
 # the shoulder's limit, from which targets above about 56 degrees need another posture).
 WIDE_START_SHOULDER = (-1.9, 0.3)
 WIDE_START_ELBOW = (-2.2, 2.2)
-START_POSES = ("task", "wide")
+# Elbow-up start poses (a training option): half the episodes start near the elbow-up pose
+# nearest their own target (shoulder within its joint limit), the posture in which the SAN
+# meets targets above about 57 degrees and stays short of them; the other half start as the
+# task's do.
+ELBOW_UP_SHARE = 0.5
+ELBOW_UP_JITTER = 0.25  # rad, uniform either way on the shoulder and the elbow
+START_POSES = ("task", "wide", "elbow_up")
+SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/test_task.py checks it)
+ELBOW_LIMIT = 2.8  # rad either way, the MJCF's elbow range
 
 
 def link_direction(yaw, pitch, xp: ModuleType):
@@ -199,6 +207,45 @@ def wide_start_qpos_from_uniform(u, fallback, xp: ModuleType):
     ground, self_collision = collision_flags(wide, xp)
     clear = (xp.maximum(ground, self_collision) == 0)[..., None]
     return xp.where(clear, wide, fallback)
+
+
+def elbow_up_qpos(target, xp: ModuleType):
+    """The pose (..., 3) nearest ``target`` (..., 3) with the elbow bent up (elbow >= 0).
+
+    The arm's plane goes through the target (yaw towards it). Where the exact solution needs
+    the shoulder beyond SHOULDER_LIMIT (high targets), the shoulder stays at the limit and the
+    elbow points link 2 at the target, which leaves the fingertip short of it.
+    """
+    rel = target - xp.asarray(SHOULDER, dtype=target.dtype)
+    yaw = xp.arctan2(rel[..., 1], rel[..., 0])
+    h = xp.sqrt(rel[..., 0] ** 2 + rel[..., 1] ** 2)
+    v = rel[..., 2]
+    d2 = h**2 + v**2
+    cos_e = (d2 - LINK1_LENGTH**2 - FINGERTIP_OFFSET**2) / (2.0 * LINK1_LENGTH * FINGERTIP_OFFSET)
+    elbow = xp.arccos(xp.minimum(xp.maximum(cos_e, -1.0), 1.0))
+    pitch = xp.arctan2(-v, h)  # pitch of the shoulder-to-target line (positive: down)
+    shoulder = pitch - xp.arctan2(FINGERTIP_OFFSET * xp.sin(elbow), LINK1_LENGTH + FINGERTIP_OFFSET * xp.cos(elbow))
+    limited = xp.maximum(shoulder, -SHOULDER_LIMIT)
+    # at the limit: the elbow that points link 2 from the elbow joint at the target
+    eh, ev = LINK1_LENGTH * xp.cos(limited), -LINK1_LENGTH * xp.sin(limited)
+    pointed = xp.arctan2(-(v - ev), h - eh) - limited
+    pointed = xp.minimum(xp.maximum(pointed, 0.0), ELBOW_LIMIT)
+    elbow = xp.where(shoulder < -SHOULDER_LIMIT, pointed, elbow)
+    return xp.stack([yaw, limited, elbow], axis=-1)
+
+
+def elbow_up_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
+    """With probability ELBOW_UP_SHARE (u[..., 0] below it), the elbow-up pose nearest
+    ``target`` jittered by up to ELBOW_UP_JITTER (u[..., 1:3]) within the joint limits; else,
+    or where that pose has a collision flag, ``fallback`` (..., 3), a pose of the task's starts."""
+    pose = elbow_up_qpos(target, xp)
+    jitter = (2.0 * u[..., 1:3] - 1.0) * ELBOW_UP_JITTER
+    shoulder = xp.minimum(xp.maximum(pose[..., 1] + jitter[..., 0], -SHOULDER_LIMIT), SHOULDER_LIMIT)
+    elbow = xp.minimum(xp.maximum(pose[..., 2] + jitter[..., 1], 0.0), ELBOW_LIMIT)
+    up = xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
+    ground, self_collision = collision_flags(up, xp)
+    use = ((u[..., 0] < ELBOW_UP_SHARE) & (xp.maximum(ground, self_collision) == 0))[..., None]
+    return xp.where(use, up, fallback)
 
 
 def observation(qpos, qvel, target, fingertip, ground, self_collision, reached, xp: ModuleType):

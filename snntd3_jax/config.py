@@ -58,7 +58,7 @@ HYPERPARAMETERS = (
 LOOP_MODES = ("unroll", "scan")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
 TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
-START_POSES = ("task", "wide")  # envs.task.START_POSES
+START_POSES = ("task", "wide", "elbow_up")  # envs.task.START_POSES
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,8 +134,9 @@ class TrainConfig:
     """Training targets' elevation: 'volume' (uniform in the shell's volume, the task's) or 'angle'
     (uniform in angle: about twice the share near the top); evaluation keeps 'volume'."""
     start_poses: str = "task"
-    """Training start poses: 'task' (the task's) or 'wide' (bent postures over most of the joint
-    ranges, collision-free); evaluation keeps 'task'."""
+    """Training start poses: 'task' (the task's), 'wide' (bent postures over most of the joint
+    ranges, collision-free) or 'elbow_up' (half the episodes near the elbow-up pose nearest their
+    target, the other half the task's); evaluation keeps 'task'."""
     matmul_precision: str = "highest"
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
     network_precision: str = "highest"
@@ -181,7 +182,7 @@ class TrainConfig:
         if self.target_elevation not in TARGET_ELEVATIONS:
             errors.append(f"target_elevation must be 'volume' or 'angle', got {self.target_elevation!r}")
         if self.start_poses not in START_POSES:
-            errors.append(f"start_poses must be 'task' or 'wide', got {self.start_poses!r}")
+            errors.append(f"start_poses must be one of {', '.join(START_POSES)}, got {self.start_poses!r}")
         if self.reset not in ("zero", "subtract"):
             errors.append(f"reset must be 'zero' or 'subtract', got {self.reset!r}")
         if self.updates_per_iter % self.policy_delay:
