@@ -10,8 +10,13 @@ import jax  # noqa: E402
 import pytest  # noqa: E402
 
 jax.config.update("jax_default_matmul_precision", "highest")
-# Many tests compile the same tiny programs; a per-session persistent cache compiles each once.
-jax.config.update("jax_compilation_cache_dir", tempfile.mkdtemp(prefix="snntd3_test_xla_"))
+# Many tests compile the same tiny programs; a persistent cache for the session compiles each
+# once. pytest loads this file before it starts its worker processes, which inherit the folder
+# through the environment and so share it.
+if "SNNTD3_TEST_XLA_CACHE" not in os.environ:
+    os.environ["SNNTD3_TEST_XLA_CACHE"] = tempfile.mkdtemp(prefix="snntd3_test_xla_")
+jax.config.update("jax_compilation_cache_dir", os.environ["SNNTD3_TEST_XLA_CACHE"])
+os.environ.setdefault("SNNTD3_CACHE_DIR", os.environ["SNNTD3_TEST_XLA_CACHE"])  # the CLIs' runs, not ~/.cache
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
