@@ -80,7 +80,7 @@ WIDE_START_ELBOW = (-2.2, 2.2)
 ELBOW_UP_SHARE = 0.5
 ELBOW_UP_JITTER = 0.25  # rad, uniform either way on the shoulder and the elbow
 START_POSES = ("task", "wide", "elbow_up")
-SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/test_task.py checks it)
+SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/test_elbow_up_starts.py checks both)
 ELBOW_LIMIT = 2.8  # rad either way, the MJCF's elbow range
 
 
