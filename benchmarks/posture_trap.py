@@ -67,14 +67,14 @@ def run_episode(env, policy, qpos, target, steps: int) -> dict:
     return {"closest_mm": 1e3 * closest, "first_within_step": first, "held_step": held_at}
 
 
-def summarise(episodes: list[dict]) -> dict:
+def summarise(episodes: list[dict], control_dt: float) -> dict:
     reached = [e for e in episodes if e["first_within_step"] is not None]
     return {
         "episodes": len(episodes),
         "reached": len(reached),
         "held": sum(e["held_step"] is not None for e in episodes),
         "closest_mm_median": float(np.median([e["closest_mm"] for e in episodes])),
-        "first_within_s_median": (float(np.median([e["first_within_step"] for e in reached])) * 0.01
+        "first_within_s_median": (float(np.median([e["first_within_step"] for e in reached])) * control_dt
                                   if reached else None),
     }
 
@@ -128,15 +128,15 @@ def main(argv: list[str] | None = None) -> int:
     rows, poses = [], []
     for elevation in args.elevations:
         targets = [target_at(elevation, az, radius) for az in azimuths]
-        ups = [(q, float(np.linalg.norm(task.forward_kinematics(q, np)[1] - t)))
-               for q, t in ((task.elbow_up_qpos(t, np), t) for t in targets)]
-        poses.append({"elevation_deg": elevation, "elbow_up_qpos": [round(float(x), 4) for x in ups[0][0]],
-                      "elbow_up_start_mm": 1e3 * float(np.median([d for _, d in ups]))})
+        up_poses = [task.elbow_up_qpos(t, np) for t in targets]
+        misses = [np.linalg.norm(task.forward_kinematics(q, np)[1] - t) for q, t in zip(up_poses, targets)]
+        poses.append({"elevation_deg": elevation, "elbow_up_qpos": [round(float(x), 4) for x in up_poses[0]],
+                      "elbow_up_start_mm": 1e3 * float(np.median(misses))})
         for label, policy in policies.items():
             for start in STARTS:
-                starts = [q for q, _ in ups] if start == "elbow_up" else [rest_pose(t) for t in targets]
+                starts = up_poses if start == "elbow_up" else [rest_pose(t) for t in targets]
                 episodes = [run_episode(env, policy, q, t, args.steps) for q, t in zip(starts, targets)]
-                rows.append({"policy": label, "start": start, "elevation_deg": elevation, **summarise(episodes)})
+                rows.append({"policy": label, "start": start, "elevation_deg": elevation, **summarise(episodes, task.CONTROL_DT)})
                 print(f"  {label} {start} {elevation:g} deg: reached {rows[-1]['reached']}/{len(episodes)}, "
                       f"held {rows[-1]['held']}", file=sys.stderr, flush=True)
     results = {

@@ -131,10 +131,8 @@ class Reacher3DEnv(gym.Env):
         u_pose, u_target = self.np_random.random(3), self.np_random.random(3)
         qpos = task.start_qpos_from_uniform(u_pose, np)
         target = task.target_from_uniform(u_target, np)
-        if self.start_poses == "wide":  # drawn after the target, so that the targets stay those of "task"
-            qpos = task.wide_start_qpos_from_uniform(self.np_random.random(3), qpos, np)
-        elif self.start_poses == "elbow_up":
-            qpos = task.elbow_up_start_qpos_from_uniform(self.np_random.random(3), target, qpos, np)
+        if self.start_poses != "task":  # drawn after the target, so that the targets stay those of "task"
+            qpos = task.training_start_qpos(self.start_poses, self.np_random.random(3), target, qpos, np)
         obs = self.reset_to(qpos, np.zeros(3), target)
         return obs, self._info(float(np.linalg.norm(self.target - self.fingertip())))
 

@@ -193,11 +193,9 @@ class Reacher3D:
         key, k_pose, k_target = jax.random.split(key, 3)
         qpos = task.start_qpos_from_uniform(jax.random.uniform(k_pose, (3,)), jnp)
         target = task.target_from_uniform(jax.random.uniform(k_target, (3,)), jnp, self.target_elevation)
-        u_alt = jax.random.uniform(jax.random.fold_in(k_pose, 1), (3,))
-        if self.start_poses == "wide":
-            qpos = task.wide_start_qpos_from_uniform(u_alt, qpos, jnp)
-        elif self.start_poses == "elbow_up":
-            qpos = task.elbow_up_start_qpos_from_uniform(u_alt, target, qpos, jnp)
+        if self.start_poses != "task":
+            u_alt = jax.random.uniform(jax.random.fold_in(k_pose, 1), (3,))
+            qpos = task.training_start_qpos(self.start_poses, u_alt, target, qpos, jnp)
         return self.reset_to(qpos, jnp.zeros(3), target, key)
 
     def reset_to(self, qpos, qvel, target, key: jax.Array | None = None) -> EnvState:

@@ -204,9 +204,13 @@ def wide_start_qpos_from_uniform(u, fallback, xp: ModuleType):
     shoulder = WIDE_START_SHOULDER[0] + u[..., 1] * (WIDE_START_SHOULDER[1] - WIDE_START_SHOULDER[0])
     elbow = WIDE_START_ELBOW[0] + u[..., 2] * (WIDE_START_ELBOW[1] - WIDE_START_ELBOW[0])
     wide = xp.stack([yaw, shoulder, elbow], axis=-1)
-    ground, self_collision = collision_flags(wide, xp)
-    clear = (xp.maximum(ground, self_collision) == 0)[..., None]
-    return xp.where(clear, wide, fallback)
+    return xp.where(_collision_free(wide, xp)[..., None], wide, fallback)
+
+
+def _collision_free(qpos, xp: ModuleType):
+    """True (...) where the pose (..., 3) raises neither collision flag."""
+    ground, self_collision = collision_flags(qpos, xp)
+    return xp.maximum(ground, self_collision) == 0
 
 
 def elbow_up_qpos(target, xp: ModuleType):
@@ -243,9 +247,18 @@ def elbow_up_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
     shoulder = xp.minimum(xp.maximum(pose[..., 1] + jitter[..., 0], -SHOULDER_LIMIT), SHOULDER_LIMIT)
     elbow = xp.minimum(xp.maximum(pose[..., 2] + jitter[..., 1], 0.0), ELBOW_LIMIT)
     up = xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
-    ground, self_collision = collision_flags(up, xp)
-    use = ((u[..., 0] < ELBOW_UP_SHARE) & (xp.maximum(ground, self_collision) == 0))[..., None]
+    use = ((u[..., 0] < ELBOW_UP_SHARE) & _collision_free(up, xp))[..., None]
     return xp.where(use, up, fallback)
+
+
+def training_start_qpos(start_poses: str, u, target, task_pose, xp: ModuleType):
+    """The start pose (..., 3) of ``start_poses`` ("task", "wide" or "elbow_up", START_POSES)
+    from uniform samples u (..., 3), the episode's ``target`` and its pose of the task's starts."""
+    if start_poses == "wide":
+        return wide_start_qpos_from_uniform(u, task_pose, xp)
+    if start_poses == "elbow_up":
+        return elbow_up_start_qpos_from_uniform(u, target, task_pose, xp)
+    return task_pose
 
 
 def observation(qpos, qvel, target, fingertip, ground, self_collision, reached, xp: ModuleType):

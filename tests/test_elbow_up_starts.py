@@ -100,3 +100,10 @@ def test_config_takes_elbow_up_and_evaluation_keeps_the_tasks():
 
     trainer = make_train(tiny_config(start_poses="elbow_up"))
     assert trainer.env.start_poses == "elbow_up" and trainer.eval_env.start_poses == "task"
+
+
+def test_evaluate_offers_every_start_pose():
+    import evaluate
+
+    action = next(a for a in evaluate.build_parser()._actions if a.dest == "start_poses")
+    assert tuple(action.choices) == task.START_POSES
