@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -57,13 +56,12 @@ def test_usage_error_is_one_line():
 def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
     """The driver end to end on the CPU: our SAN is added as the reference, Brax SAC trains and is scored."""
     out = tmp_path / "peers.json"
-    # Every worker compiles cold (no persistent cache), so XLA's backend optimisation is turned
-    # off for them: compile is nearly all of a 1 s budget, and nothing here compares figures.
-    flags = (os.environ.get("XLA_FLAGS", "") + " --xla_backend_optimization_level=0").strip()
+    # The workers inherit XLA_FLAGS from conftest.py (backend optimisation off): compile is nearly
+    # all of a 1 s budget, and nothing here compares figures.
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke", "--contenders", "brax_sac", "--budget-s", "1",
          "--json", str(out), "--markdown", str(tmp_path / "peers.md"), "--plot", str(tmp_path / "peers.png")],
-        capture_output=True, text=True, cwd=ROOT, timeout=900, env={**os.environ, "XLA_FLAGS": flags},
+        capture_output=True, text=True, cwd=ROOT, timeout=900,
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(out.read_text())

@@ -42,11 +42,12 @@ def _in_shell(targets):
 def test_fixed_is_todays_env(mjx_env):
     env = Reacher3D(target_motion="fixed")
     key = jax.random.PRNGKey(3)
-    a, b = env.reset(key), mjx_env.reset(key)
+    a, b = jax.jit(env.reset)(key), jax.jit(mjx_env.reset)(key)
+    step_a, step_b = jax.jit(env.step), jax.jit(mjx_env.step)
     targets = []
     for k in jax.random.split(jax.random.PRNGKey(4), 5):
         action = jax.random.uniform(k, (3,), minval=-1.0, maxval=1.0)
-        a, b = env.step(a, action), mjx_env.step(b, action)
+        a, b = step_a(a, action), step_b(b, action)
         np.testing.assert_array_equal(np.asarray(a.obs), np.asarray(b.obs))
         np.testing.assert_array_equal(np.asarray(a.key), np.asarray(b.key))
         targets.append(np.asarray(a.target))
@@ -63,7 +64,7 @@ def test_fixed_target_is_constant_within_an_episode():
 
 def test_jumps_change_the_target_inside_the_shell():
     env = Reacher3D(episode_length=STEPS + 10, target_motion="jumps", hold_steps=(20, 40))
-    reset_target = np.asarray(env.reset(jax.random.PRNGKey(0)).target)
+    reset_target = np.asarray(jax.jit(env.reset)(jax.random.PRNGKey(0)).target)
     _, (targets, mocap, steps, _, obs) = _targets(env)
     assert (steps == np.arange(1, STEPS + 1)).all()  # one episode, no reset
     moves = np.any(targets[1:] != targets[:-1], axis=-1)
