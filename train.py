@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from pathlib import Path
 
@@ -49,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=None, help="run directory (default: runs/<actor>_seed<seed>)")
     parser.add_argument("--resume", type=Path, default=None, metavar="DIR",
                         help="continue the run in DIR from its latest checkpoint (its config.json; options given here override it)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace the earlier run in --out (its checkpoints, logs and policies); "
+                             "without it a run directory that holds a run is refused")
     parser.add_argument("--sweep", type=str, default=None, metavar='"KEY=V1,V2 ..."',
                         help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.sweep)")
     parser.add_argument("--devices", type=int, default=None, metavar="N",
@@ -60,6 +64,27 @@ def build_parser() -> argparse.ArgumentParser:
                              "skipping tracing and lowering (one device; the files are pickles signed with a key "
                              "only you can read: never copy them from anyone else)")
     return parser
+
+
+def check_run_dir(run_dir: Path, *, fresh: bool, overwrite: bool) -> str | None:
+    """Why ``run_dir`` cannot take this run (one line), or None. A fresh run refuses a directory
+    that holds an earlier run unless ``overwrite``; the directory is created here, so a path that
+    cannot be one fails before anything compiles."""
+    from snntd3_jax.loop import earlier_run
+
+    if run_dir.exists() and not run_dir.is_dir():
+        return f"{run_dir} is a file, not a run directory"
+    found = earlier_run(run_dir) if fresh and run_dir.is_dir() else []
+    if found and not overwrite:
+        return (f"{run_dir} already holds a run ({', '.join(found)}): --resume {run_dir} continues it, "
+                f"--overwrite replaces it, or choose another --out")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        return f"cannot create the run directory {run_dir}: {err.strerror or err}"
+    if not os.access(run_dir, os.W_OK | os.X_OK):
+        return f"cannot write to the run directory {run_dir}"
+    return None
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -92,6 +117,10 @@ def main(argv: list[str] | None = None) -> int:
         from snntd3_jax.sweep import SweepError, run_sweep
 
         out = args.out or Path("runs") / f"sweep_{config.actor}"
+        problem = check_run_dir(out, fresh=False, overwrite=False)
+        if problem:
+            print(f"train.py: error: {problem}", file=sys.stderr)
+            return 2
         try:
             run_sweep(config, args.sweep, out)
         except SweepError as err:
@@ -100,6 +129,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     run_dir = args.resume or args.out or Path("runs") / f"{config.actor}_seed{config.seed}"
+    problem = check_run_dir(run_dir, fresh=args.resume is None, overwrite=args.overwrite)
+    if problem:
+        print(f"train.py: error: {problem}", file=sys.stderr)
+        return 2
+    if args.overwrite and args.resume is None:
+        from snntd3_jax.loop import clear_run
+
+        clear_run(run_dir)
     executables = None
     if args.executable_cache:
         from snntd3_jax.exec_cache import ExecutableCache

@@ -48,7 +48,7 @@ CANDIDATES = {
 def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
     run_dir = out / f"{name}_seed{seed}"
     cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), "--stop-success", "0.95",
-           "--time-budget-s", str(budget), "--out", str(run_dir)]
+           "--time-budget-s", str(budget), "--out", str(run_dir), "--overwrite"]
     env = dict(os.environ, SNNTD3_CACHE_DIR=str(cache_dir))
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), os.environ.get("PYTHONPATH", "")) if x)
     print(f"[{name} seed {seed}] {shlex.join(cmd[1:])}", flush=True)

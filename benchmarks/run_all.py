@@ -180,7 +180,7 @@ def _train(args, out: Path, seed: int, actor: str) -> None:
     run = out / "runs" / f"{actor}_seed{seed}"
     cache = _cache_state()
     _run(_py("train.py", "--num-envs", args.num_envs, "--stop-success", 0.95, "--time-budget-s", args.budget_s,
-             "--eval-every", 4, "--seed", seed, "--actor", actor, "--out", run, *args.train_args),
+             "--eval-every", 4, "--seed", seed, "--actor", actor, "--out", run, "--overwrite", *args.train_args),
          out, "success", timeout=args.budget_s + 400)
     if run.is_dir():
         (run / "cache.txt").write_text(cache)

@@ -35,6 +35,24 @@ CONFIRM_FOLD = 1  # a confirming evaluation's key: the evaluation's own, folded 
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
 
 
+# What a run writes into its directory; ``earlier_run`` and ``clear_run`` look for these alone.
+RUN_OUTPUTS = ("config.json", "log.csv", "summary.json", "learning_curve.png", "checkpoints", "tensorboard",
+               "policy", BEST_POLICY)
+
+
+def earlier_run(run_dir: str | Path) -> list[str]:
+    """The outputs of an earlier run in ``run_dir`` that a fresh run would overwrite or mix with."""
+    return [name for name in RUN_OUTPUTS if (Path(run_dir) / name).exists()]
+
+
+def clear_run(run_dir: str | Path) -> None:
+    """Removes an earlier run's outputs (and nothing else) from ``run_dir``, so that no stale
+    checkpoint outlives it for a later ``--resume`` to pick up."""
+    for name in earlier_run(run_dir):
+        path = Path(run_dir) / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+
+
 class TrainingDiverged(RuntimeError):
     """A non-finite loss or parameter; the message says where and which checkpoint survives."""
 

@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -64,11 +65,50 @@ def test_evaluate_from_wide_start_poses(trained_run, tmp_path):
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
 
 
+def test_a_run_directory_with_a_run_is_kept_unless_overwrite(trained_run, tmp_path):
+    out, _ = trained_run
+    before = (out / "log.csv").read_bytes()
+    refused = run_cli("train.py", *TINY_ARGS, "--out", str(out))
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1, refused.stderr
+    assert "already holds a run" in refused.stderr and "--overwrite" in refused.stderr and "--resume" in refused.stderr
+    assert (out / "log.csv").read_bytes() == before and RunCheckpoints(out, read_only=True).latest_step() == 3
+    # --overwrite on a copy: a shorter run leaves no checkpoint of the longer one for --resume to find
+    copy = tmp_path / "copy"
+    shutil.copytree(out, copy)
+    (copy / "notes.txt").write_text("mine")
+    shorter = [*TINY_ARGS[:TINY_ARGS.index("--total-steps")], "--total-steps", "32", *TINY_ARGS[TINY_ARGS.index("--total-steps") + 2:]]
+    redone = run_cli("train.py", *shorter, "--out", str(copy), "--overwrite")
+    assert redone.returncode == 0, redone.stderr
+    assert RunCheckpoints(copy, read_only=True).latest_step() == 2 and not (copy / "checkpoints" / "3").exists()
+    assert (copy / "notes.txt").read_text() == "mine"  # only the run's own outputs are replaced
+    assert len((copy / "log.csv").read_text().splitlines()) == 1 + 2  # header and the new run's two chunks
+
+
+def test_run_directory_problems_are_one_line(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    for out, words in ((a_file, "is a file"), (a_file / "below", "cannot create")):
+        for extra in ([], ["--sweep", "seed=0,1"]):
+            result = run_cli("train.py", *TINY_ARGS, "--out", str(out), *extra)
+            assert result.returncode == 2 and result.stderr.count("\n") == 1 and words in result.stderr, result.stderr
+
+
+def test_clear_run_removes_only_the_runs_outputs(tmp_path):
+    from snntd3_jax.loop import RUN_OUTPUTS, clear_run, earlier_run
+
+    for name in RUN_OUTPUTS:
+        (tmp_path / name).mkdir() if "." not in name else (tmp_path / name).write_text("old")
+    (tmp_path / "mine.txt").write_text("kept")
+    assert earlier_run(tmp_path) == list(RUN_OUTPUTS)
+    clear_run(tmp_path)
+    assert earlier_run(tmp_path) == [] and sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
+
+
 def test_train_help_documents_every_option():
     result = run_cli("train.py", "--help")
     assert result.returncode == 0
     for option in ("--num-envs", "--total-steps", "--seed", "--actor", "--timesteps", "--actor-lr", "--tau",
-                   "--surrogate-beta", "--out", "--resume", "--sweep"):
+                   "--surrogate-beta", "--out", "--resume", "--overwrite", "--sweep"):
         assert option in result.stdout
     assert "Parallel MJX environments" in result.stdout
 
