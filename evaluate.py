@@ -82,11 +82,23 @@ def _check_imu_options(args) -> str | None:
     return None
 
 
+def _check_outputs(args) -> str | None:
+    """The problem with an output path (--json, --plot, --video), one line, or None; checked
+    before anything is evaluated, so that no result is lost to a path that cannot be written."""
+    from snntd3_jax.paths import file_problem
+
+    for option, path in (("--json", args.json), ("--plot", args.plot), ("--video", args.video)):
+        if path is not None and (problem := file_problem(path)):
+            return f"{option}: {problem}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.imu is not None and (problem := _check_imu_options(args)):
-        print(f"evaluate.py: error: {problem}", file=sys.stderr)
-        return 2
+    for problem in (_check_outputs(args), args.imu is not None and _check_imu_options(args)):
+        if problem:
+            print(f"evaluate.py: error: {problem}", file=sys.stderr)
+            return 2
     if args.video is not None:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering; must precede `import mujoco`
     if args.episodes < 1:
@@ -109,7 +121,6 @@ def main(argv: list[str] | None = None) -> int:
     results = evaluate_random_targets(policy, args)
     print_results(results)
     if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=2) + "\n")
     return 0
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 from pathlib import Path
 
@@ -71,20 +70,14 @@ def check_run_dir(run_dir: Path, *, fresh: bool, overwrite: bool) -> str | None:
     that holds an earlier run unless ``overwrite``; the directory is created here, so a path that
     cannot be one fails before anything compiles."""
     from snntd3_jax.loop import earlier_run
+    from snntd3_jax.paths import folder_problem
 
-    if run_dir.exists() and not run_dir.is_dir():
-        return f"{run_dir} is a file, not a run directory"
     found = earlier_run(run_dir) if fresh and run_dir.is_dir() else []
     if found and not overwrite:
         return (f"{run_dir} already holds a run ({', '.join(found)}): --resume {run_dir} continues it, "
                 f"--overwrite replaces it, or choose another --out")
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        return f"cannot create the run directory {run_dir}: {err.strerror or err}"
-    if not os.access(run_dir, os.W_OK | os.X_OK):
-        return f"cannot write to the run directory {run_dir}"
-    return None
+    problem = folder_problem(run_dir)
+    return f"run directory: {problem}" if problem else None
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:

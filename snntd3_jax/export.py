@@ -166,8 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--nir", type=Path, required=True, help="output NIR file (HDF5), e.g. san.nir")
     args = parser.parse_args(argv)
     from snntd3_jax.checkpoint import CheckpointError
+    from snntd3_jax.paths import file_problem
     from snntd3_jax.policy import load_policy
 
+    if problem := file_problem(args.nir):
+        print(f"snntd3_jax.export: error: --nir: {problem}", file=sys.stderr)
+        return 2
     try:
         graph = export_nir(load_policy(args.checkpoint), args.nir)
     except (CheckpointError, ExportError) as err:

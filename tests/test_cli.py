@@ -87,10 +87,23 @@ def test_a_run_directory_with_a_run_is_kept_unless_overwrite(trained_run, tmp_pa
 def test_run_directory_problems_are_one_line(tmp_path):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
-    for out, words in ((a_file, "is a file"), (a_file / "below", "cannot create")):
+    for out, words in ((a_file, "is a file"), (a_file / "below", f"{a_file} is a file")):
         for extra in ([], ["--sweep", "seed=0,1"]):
             result = run_cli("train.py", *TINY_ARGS, "--out", str(out), *extra)
             assert result.returncode == 2 and result.stderr.count("\n") == 1 and words in result.stderr, result.stderr
+
+
+def test_output_paths_that_cannot_be_written_fail_before_the_work(tmp_path):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    release = str(ROOT / "checkpoints" / "reacher3d_snn")
+    for command in (["evaluate.py", "--checkpoint", release, "--json", str(tmp_path)],
+                    ["evaluate.py", "--checkpoint", release, "--imu", "synthetic", "--plot", str(a_file / "p.png")],
+                    ["-m", "snntd3_jax.export", "--checkpoint", release, "--nir", str(tmp_path)]):
+        result = run_cli(*command)
+        assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+        assert ("is a folder, not a file" in result.stderr) or (f"{a_file} is a file" in result.stderr), result.stderr
+        assert result.stdout == "", "nothing is evaluated or exported"
 
 
 def test_clear_run_removes_only_the_runs_outputs(tmp_path):
