@@ -122,14 +122,17 @@ def main(argv: list[str] | None = None) -> int:
         return 0
 
     run_dir = args.resume or args.out or Path("runs") / f"{config.actor}_seed{config.seed}"
-    problem = check_run_dir(run_dir, fresh=args.resume is None, overwrite=args.overwrite)
-    if problem:
-        print(f"train.py: error: {problem}", file=sys.stderr)
-        return 2
-    if args.overwrite and args.resume is None:
-        from snntd3_jax.loop import clear_run
+    import jax
 
-        clear_run(run_dir)
+    if jax.process_index() == 0:  # with several hosts, the one that writes the run's files
+        problem = check_run_dir(run_dir, fresh=args.resume is None, overwrite=args.overwrite)
+        if problem:
+            print(f"train.py: error: {problem}", file=sys.stderr)
+            return 2
+        if args.overwrite and args.resume is None:
+            from snntd3_jax.loop import clear_run
+
+            clear_run(run_dir)
     executables = None
     if args.executable_cache:
         from snntd3_jax.exec_cache import ExecutableCache

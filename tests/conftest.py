@@ -7,8 +7,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 # XLA's backend optimisation off: compiling the MJX programs is most of the suite's time on a CPU,
 # and at level 0 it takes about 40% less (tests/test_target_motion.py with test_compile_options.py:
 # 226 s -> 135 s on 2 cores). Every comparison in the tests compiles both of its sides this way.
-_FLAGS = ("--xla_cpu_multi_thread_eigen=true", "--xla_backend_optimization_level=0")
-os.environ["XLA_FLAGS"] = " ".join([os.environ.get("XLA_FLAGS", ""), *(f for f in _FLAGS if f.split("=")[0] not in os.environ.get("XLA_FLAGS", ""))]).strip()
+_flags = os.environ.get("XLA_FLAGS", "").split()
+for _flag in ("--xla_cpu_multi_thread_eigen=true", "--xla_backend_optimization_level=0"):
+    if not any(f.split("=")[0] == _flag.split("=")[0] for f in _flags):  # a flag the user set wins
+        _flags.append(_flag)
+os.environ["XLA_FLAGS"] = " ".join(_flags)
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
