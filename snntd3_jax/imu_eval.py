@@ -82,7 +82,6 @@ def run_imu_evaluation(policy: Policy, args) -> int:
         print(f"{key:<{width}}  {text}")
     if args.plot:
         plot_replay(result, args.plot)
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
+    if args.json:  # its folder made by evaluate.py's output check
         args.json.write_text(json.dumps(jsonable(summary), indent=2) + "\n")
     return 0

@@ -22,9 +22,8 @@ def _blocking_file(path: Path) -> Path | None:
 def folder_problem(path: str | Path) -> str | None:
     """Creates the folder ``path`` if needed; why it cannot be written to, or None."""
     path = Path(path)
-    blocking = _blocking_file(path)
-    if blocking is not None:
-        return f"{blocking} is a file, not a folder" if blocking != path else f"{path} is a file, not a folder"
+    if (blocking := _blocking_file(path)) is not None:
+        return f"{blocking} is a file, not a folder"
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as err:
