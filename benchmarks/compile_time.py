@@ -3,7 +3,7 @@
 
 A lever is a set of XLA flags and/or config options (``LEVERS`` below: the loops traced as
 scans instead of unrolled copies, one shared trace of the env step, XLA's autotuning levels,
-Triton GEMMs off). Each variant
+Triton GEMMs off, and the last two together). Each variant
 runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache directory
 (cold), so that a flag this XLA does not know (it aborts the process) costs that variant
 only: its row says so. With ``--warm`` the same process is started a second time on the
@@ -55,6 +55,7 @@ LEVERS = {
     "autotune_0": ("--xla_gpu_autotune_level=0", {}),
     "autotune_1": ("--xla_gpu_autotune_level=1", {}),
     "no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {}),
+    "autotune_1_no_triton_gemm": ("--xla_gpu_autotune_level=1 --xla_gpu_enable_triton_gemm=false", {}),
     "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
 }
 PROGRAMS = ("init", "chunk", "evaluate")
