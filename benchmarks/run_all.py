@@ -414,7 +414,12 @@ def headline_compile(data: dict) -> list[tuple]:
         return []
     value = f"{cold['total_s']:.1f} s" + (f" / {warm['total_s']:.1f} s" if warm else "")
     if data.get("concurrent"):  # compiled beside the other levers: slower than alone, so no target applies
-        cheap = [r for r in data["rows"] if r["phase"] == "cold" and r["chunk_s"] <= 1.05 * cold["chunk_s"]]
+        # A cold row's chunk is timed while slower variants may still autotune on the same GPU, so the
+        # run-time cost is read from the warm rows (all timed after their short compiles) where they exist.
+        timed = "warm" if warm else "cold"
+        chunk = {r["variant"]: r["chunk_s"] for r in data["rows"] if r["phase"] == timed and "chunk_s" in r}
+        cheap = [r for r in data["rows"] if r["phase"] == "cold" and "total_s" in r
+                 and chunk.get(r["variant"], float("inf")) <= 1.05 * chunk["default"]]
         best = min(cheap, key=lambda r: r["total_s"])
         return [(f"compile cold / warm, `compile_time.py --concurrent`, {data.get('num_envs', '?')} envs, default "
                  f"(fastest cold lever within 5% run time: {best['variant']}, {best['total_s']:.1f} s)", value, "-", "-")]

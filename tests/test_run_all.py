@@ -400,3 +400,19 @@ def test_posture_table_and_headline_carry_the_stored_numbers(run_all, stored):
     # only 60 deg lies beyond the elbow-up pose's reach (7.7 mm > 5 mm); 55 deg is reached from both
     assert run_all.headline_posture(stored["posture"]) == [
         ("targets at 60 deg held, from the elbow-up posture / from rest (release)", "0/2 / 2/2", "-", "-")]
+
+
+def test_concurrent_compile_headline_reads_the_run_time_cost_from_the_warm_rows(run_all):
+    """A cold row's chunk is timed while other variants may still compile on the GPU; the warm rows decide."""
+    def row(variant, phase, total, chunk):
+        return {"variant": variant, "phase": phase, "total_s": total, "chunk_s": chunk}
+
+    data = {"concurrent": True, "num_envs": 256, "rows": [
+        row("default", "cold", 86.0, 0.76), row("fast", "cold", 48.0, 1.07), row("level", "cold", 83.0, 0.77),
+        row("default", "warm", 6.6, 0.76), row("fast", "warm", 6.6, 0.80), row("level", "warm", 6.7, 0.75)]}
+    ((measure, value, _, _),) = run_all.headline_compile(data)
+    assert value == "86.0 s / 6.6 s" and "level, 83.0 s" in measure  # fast: +5.3% warm, over the 5% allowed
+    data["rows"][4]["chunk_s"] = 0.79  # +3.9% warm: within it, though its cold timing was 41% slower
+    assert "fast, 48.0 s" in run_all.headline_compile(data)[0][0]
+    cold_only = {**data, "rows": data["rows"][:3]}  # without warm rows the cold timings are all there is
+    assert "level, 83.0 s" in run_all.headline_compile(cold_only)[0][0]
