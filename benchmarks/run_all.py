@@ -159,7 +159,7 @@ def run_throughput(args, out: Path) -> None:
 
 
 def _compile_name(args) -> str:
-    return "compile_concurrent" if args.compile_concurrent else "compile"
+    return args.compile_name or ("compile_concurrent" if args.compile_concurrent else "compile")
 
 
 def run_compile(args, out: Path) -> None:
@@ -418,8 +418,9 @@ def headline_compile(data: dict) -> list[tuple]:
         # run-time cost is read from the warm rows (all timed after their short compiles) where they exist.
         timed = "warm" if warm else "cold"
         chunk = {r["variant"]: r["chunk_s"] for r in data["rows"] if r["phase"] == timed and "chunk_s" in r}
+        limit = 1.05 * (warm or cold)["chunk_s"]
         cheap = [r for r in data["rows"] if r["phase"] == "cold" and "total_s" in r
-                 and chunk.get(r["variant"], float("inf")) <= 1.05 * chunk["default"]]
+                 and chunk.get(r["variant"], float("inf")) <= limit]
         best = min(cheap, key=lambda r: r["total_s"])
         return [(f"compile cold / warm, `compile_time.py --concurrent`, {data.get('num_envs', '?')} envs, default "
                  f"(fastest cold lever within 5% run time: {best['variant']}, {best['total_s']:.1f} s)", value, "-", "-")]
@@ -823,6 +824,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="compile stage: levers of benchmarks/compile_time.py (the first is the run-time reference)")
     parser.add_argument("--compile-concurrent", action="store_true",
                         help="compile stage: compile the levers at the same time, one process each (compile_concurrent.json)")
+    parser.add_argument("--compile-name", default=None, metavar="NAME",
+                        help="compile stage: the results file NAME.json (default compile, or compile_concurrent), "
+                             "so that another set of levers keeps a table of its own")
     parser.add_argument("--recipe-candidates", nargs="+", default=["default", "n3_1024_noise"],
                         help="recipe stage: candidates of benchmarks/recipe_probe.py")
     parser.add_argument("--recipe-budget-s", type=float, default=60, help="recipe stage: seconds of training per run")

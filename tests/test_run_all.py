@@ -416,3 +416,11 @@ def test_concurrent_compile_headline_reads_the_run_time_cost_from_the_warm_rows(
     assert "fast, 48.0 s" in run_all.headline_compile(data)[0][0]
     cold_only = {**data, "rows": data["rows"][:3]}  # without warm rows the cold timings are all there is
     assert "level, 83.0 s" in run_all.headline_compile(cold_only)[0][0]
+
+
+def test_compile_stage_writes_the_file_its_name_says(run_all):
+    parse = run_all._parser().parse_args
+    assert run_all._output("compile", parse(["--out", "d", "--stages", "compile"])) == "compile"
+    assert run_all._output("compile", parse(["--out", "d", "--compile-concurrent"])) == "compile_concurrent"
+    named = parse(["--out", "d", "--compile-concurrent", "--compile-name", "compile_levers"])
+    assert run_all._output("compile", named) == "compile_levers"
