@@ -42,7 +42,12 @@ CANDIDATES = {
     "n3_1024_noise_ln512": _MANY_ENVS + _NOISE + _CRITIC,  # + a 512-wide layer-norm critic
     "n3_1024_noise_ln512_norm": _MANY_ENVS + _NOISE + _CRITIC + ["--obs-normalization", "true"],
     "n3_1024_noise_c51": _MANY_ENVS + _NOISE + ["--critic-atoms", "101"],  # + FastTD3's distributional critic
+    # the recipe compiled without XLA's Triton GEMMs: 44% off a cold compile, +5.9% chunk time
+    # (benchmarks/results/compile_levers.json); does the whole run gain?
+    "n3_1024_noise_no_triton": _MANY_ENVS + _NOISE,
 }
+# XLA_FLAGS added to a candidate's process (appended to any the caller set)
+CANDIDATE_XLA_FLAGS = {"n3_1024_noise_no_triton": "--xla_gpu_enable_triton_gemm=false"}
 
 
 def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
@@ -50,11 +55,14 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), "--stop-success", "0.95",
            "--time-budget-s", str(budget), "--out", str(run_dir), "--overwrite"]
     env = dict(os.environ, SNNTD3_CACHE_DIR=str(cache_dir))
+    xla_flags = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), CANDIDATE_XLA_FLAGS.get(name, "")) if x)
+    if xla_flags:
+        env["XLA_FLAGS"] = xla_flags
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), os.environ.get("PYTHONPATH", "")) if x)
     print(f"[{name} seed {seed}] {shlex.join(cmd[1:])}", flush=True)
     start = time.perf_counter()
     proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
-    row = {"candidate": name, "seed": seed, "options": options, "returncode": proc.returncode,
+    row = {"candidate": name, "seed": seed, "options": options, "xla_flags": xla_flags, "returncode": proc.returncode,
            "process_wall_s": time.perf_counter() - start}
     summary_path = run_dir / "summary.json"
     if proc.returncode != 0 or not summary_path.is_file():
@@ -112,7 +120,8 @@ def main(argv: list[str] | None = None) -> dict:
     args = parser.parse_args(argv)
     if args.list:
         for name, options in CANDIDATES.items():
-            print(f"{name}: {shlex.join(options)}")
+            flags = f"XLA_FLAGS={CANDIDATE_XLA_FLAGS[name]} " if name in CANDIDATE_XLA_FLAGS else ""
+            print(f"{name}: {flags}{shlex.join(options)}")
         return {}
     names = args.candidate or list(CANDIDATES)
     unknown = [n for n in names if n not in CANDIDATES]

@@ -231,9 +231,14 @@ def run_peers(args, out: Path) -> None:
          out, "peers")
 
 
+def _recipe_name(args) -> str:
+    return args.recipe_name or "recipe"
+
+
 def run_recipe(args, out: Path) -> None:
+    name = _recipe_name(args)
     _run(_py("benchmarks/recipe_probe.py", *[w for c in args.recipe_candidates for w in ("--candidate", c)],
-             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--json", out / "recipe.json"), out, "recipe")
+             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--json", out / f"{name}.json"), out, name)
 
 
 def run_sim2sim(args, out: Path) -> None:
@@ -624,7 +629,7 @@ STAGES: dict[str, Stage] = {
                      "(--sim2sim-checkpoint)", run_sim2sim, "sim2sim:render_markdown", headline=headline_sim2sim),
     "recipe": Stage("recipe_probe.py: train.py to 0.95 from a cold cache, today's defaults and the FastTD3-style "
                     "candidates (--recipe-candidates; only when named)", run_recipe, "recipe_probe:render_markdown",
-                    headline=headline_recipe, opt_in=True),
+                    headline=headline_recipe, opt_in=True, output=_recipe_name),
     "peers": Stage("peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
                    "only when named)", run_peers, "peers:render_markdown", headline=headline_peers, opt_in=True),
     "posture": Stage("posture_trap.py: the released SAN on high targets from the elbow-up posture and from rest",
@@ -830,6 +835,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--recipe-candidates", nargs="+", default=["default", "n3_1024_noise"],
                         help="recipe stage: candidates of benchmarks/recipe_probe.py")
     parser.add_argument("--recipe-budget-s", type=float, default=60, help="recipe stage: seconds of training per run")
+    parser.add_argument("--recipe-name", default=None, metavar="NAME",
+                        help="recipe stage: the results file NAME.json (default recipe), so that another comparison "
+                             "keeps a table of its own")
     parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")

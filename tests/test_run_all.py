@@ -424,3 +424,15 @@ def test_compile_stage_writes_the_file_its_name_says(run_all):
     assert run_all._output("compile", parse(["--out", "d", "--compile-concurrent"])) == "compile_concurrent"
     named = parse(["--out", "d", "--compile-concurrent", "--compile-name", "compile_levers"])
     assert run_all._output("compile", named) == "compile_levers"
+
+
+def test_recipe_stage_writes_the_file_its_name_says(run_all, monkeypatch, tmp_path):
+    parse = run_all._parser().parse_args
+    assert run_all._output("recipe", parse(["--out", "d", "--stages", "recipe"])) == "recipe"
+    named = parse(["--out", "d", "--stages", "recipe", "--recipe-name", "recipe_triton"])
+    assert run_all._output("recipe", named) == "recipe_triton"
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name: seen.append((cmd, name)))
+    run_all.run_recipe(named, tmp_path)
+    (cmd, name), = seen
+    assert name == "recipe_triton" and cmd[cmd.index("--json") + 1] == str(tmp_path / "recipe_triton.json")

@@ -65,3 +65,22 @@ def test_recipe_candidates_are_valid_train_options(monkeypatch):
     assert last.exploration_range and last.critic_hidden_sizes == (512, 512)
     with pytest.raises(SystemExit):
         probe.main(["--candidate", "no_such_recipe"])
+
+
+def test_a_candidates_xla_flags_reach_its_process_only(monkeypatch, tmp_path):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    probe = importlib.import_module("recipe_probe")
+    seen = {}
+
+    def fake_run(cmd, env, **kwargs):  # stands in for train.py: records the environment it got
+        seen[cmd[cmd.index("--out") + 1]] = env.get("XLA_FLAGS")
+        return argparse.Namespace(returncode=1, stdout="", stderr="stopped by the test")
+
+    monkeypatch.setattr(probe.subprocess, "run", fake_run)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_caller_flag=1")
+    for name in ("n3_1024_noise", "n3_1024_noise_no_triton"):
+        row = probe.run_one(name, probe.CANDIDATES[name], 0, 1.0, tmp_path, tmp_path / "cache")
+        assert row["error"] == "stopped by the test"
+    plain, no_triton = seen[str(tmp_path / "n3_1024_noise_seed0")], seen[str(tmp_path / "n3_1024_noise_no_triton_seed0")]
+    assert plain == "--xla_caller_flag=1"
+    assert no_triton == "--xla_caller_flag=1 --xla_gpu_enable_triton_gemm=false" and row["xla_flags"] == no_triton
