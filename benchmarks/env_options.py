@@ -14,6 +14,9 @@ An option set is a comma list of ``key=value`` (keys left out keep the model's o
     unroll=N      unroll the scan over steps N times (MJX timing only)
     reset=whole   the automatic reset as a select over all of mjx.Data (MJX timing only)
     physics=only  mjx.step alone on the batch, no observation, reward, metrics or reset (MJX only)
+    linalg=L      MJX's dense Cholesky factor and solve: library (jax.scipy.linalg, the default:
+                  cuSOLVER/cuBLAS calls outside XLA's fusions on a GPU) or unrolled (written out
+                  for the arm's 3x3 matrices, envs/small_linalg.py; MJX only)
 """
 
 from __future__ import annotations
@@ -35,7 +38,8 @@ SOLVERS = {
     "cg": mujoco.mjtSolver.mjSOL_CG,
     "pgs": mujoco.mjtSolver.mjSOL_PGS,
 }
-KEYS = ("iter", "ls", "solver", "off", "on", "unroll", "reset", "physics")
+KEYS = ("iter", "ls", "solver", "off", "on", "unroll", "reset", "physics", "linalg")
+LINALGS = ("library", "unrolled")
 
 
 def parse_options(spec: str) -> dict:
@@ -48,6 +52,8 @@ def parse_options(spec: str) -> dict:
         out[key] = value
     if "solver" in out and out["solver"] not in SOLVERS:
         raise SystemExit(f"unknown solver {out['solver']!r}: choose from {', '.join(SOLVERS)}")
+    if "linalg" in out and out["linalg"] not in LINALGS:
+        raise SystemExit(f"unknown linalg {out['linalg']!r}: choose from {', '.join(LINALGS)}")
     for key in ("off", "on"):
         for flag in filter(None, out.get(key, "").split("+")):
             if flag not in FLAGS:
@@ -71,15 +77,16 @@ def apply_options(model: mujoco.MjModel, opts: dict) -> mujoco.MjModel:
 def make_env(opts: dict) -> envs.Reacher3D:
     """A Reacher3D (touch sensor off, as it ships; ``on=sensor`` turns it on) with ``opts`` applied.
 
-    With physics=only its step is mjx.step alone.
+    With physics=only its step is mjx.step alone; linalg=unrolled builds it with
+    ``unrolled_linalg=True``.
     """
-    env = envs.Reacher3D()
+    env = envs.Reacher3D(unrolled_linalg=opts.get("linalg") == "unrolled")
     apply_options(env.mj_model, opts)
     env.model = mjx.put_model(env.mj_model)
     env._blank = mjx.make_data(env.model)
     if opts.get("physics") == "only":
         def physics_step(state, action):
-            return state.replace(data=mjx.step(env.model, state.data.replace(ctrl=action)), reward=state.data.qpos[0])
+            return state.replace(data=env.physics_step(state.data.replace(ctrl=action)), reward=state.data.qpos[0])
         env.step = physics_step
     return env
 

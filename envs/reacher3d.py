@@ -29,6 +29,7 @@ last HOLD_STEPS steps; the reward's "reached before" flag is likewise not cleare
 
 from __future__ import annotations
 
+import contextlib
 import os
 
 import jax
@@ -37,7 +38,7 @@ import mujoco
 from flax import struct
 from envs._mjx import mjx
 
-from envs import task
+from envs import small_linalg, task
 from envs.model import load_model
 
 
@@ -153,6 +154,7 @@ class Reacher3D:
         glide_steps: tuple[int, int] = (80, 150),
         target_elevation: str = "volume",
         start_poses: str = "task",
+        unrolled_linalg: bool = False,
     ):
         """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
@@ -160,7 +162,10 @@ class Reacher3D:
         how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``);
         ``start_poses``: "task" (the task's start poses), "wide" (``task.wide_start_qpos_from_uniform``)
         or "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
-        elbow-up pose nearest their target)."""
+        elbow-up pose nearest their target); ``unrolled_linalg``: trace ``mjx.step`` with MJX's
+        dense Cholesky factor and solve written out as fused arithmetic
+        (``small_linalg.unrolled_cholesky``) rather than library calls (cuSOLVER/cuBLAS on a GPU),
+        the same physics to float32 rounding."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
@@ -177,6 +182,7 @@ class Reacher3D:
         self.target_motion = target_motion
         self.target_elevation = target_elevation
         self.start_poses = start_poses
+        self.unrolled_linalg = bool(unrolled_linalg)
         self.hold_steps = (int(hold_steps[0]), int(hold_steps[1]))
         self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
@@ -270,6 +276,11 @@ class Reacher3D:
         obs = task.observation(qpos, qvel, target, tip, ground, self_collision, within, jnp)
         return obs.astype(jnp.float32), distance, ground, self_collision
 
+    def physics_step(self, data: mjx.Data) -> mjx.Data:
+        """``mjx.step`` on this env's model, with the unrolled Cholesky if the env was built so."""
+        with small_linalg.unrolled_cholesky() if self.unrolled_linalg else contextlib.nullcontext():
+            return mjx.step(self.model, data)
+
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         """One control period (0.01 s) under ``action`` (3,) in [-1, 1]; resets finished episodes."""
         action = jnp.asarray(action, jnp.float32)
@@ -286,7 +297,7 @@ class Reacher3D:
             key, motion_key = jax.random.split(key)
             target, motion = self._move_target(state.target, state.motion, motion_key)
             data_in = state.data.replace(ctrl=action, mocap_pos=target[None, :])
-        data = mjx.step(self.model, data_in)
+        data = self.physics_step(data_in)
         obs, distance, ground, self_collision = self._observe(data.qpos, data.qvel, target)
         physics_ok = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
         within = distance < self.success_radius

@@ -39,6 +39,15 @@ def test_option_sets_parse_apply_and_reject_bad_input(bench):
         env_options.parse_options("solver=lbfgs")
 
 
+def test_linalg_option_builds_the_env_with_the_unrolled_cholesky(bench):
+    env_options, _ = bench
+    assert env_options.make_env(env_options.parse_options("linalg=unrolled")).unrolled_linalg
+    assert not env_options.make_env(env_options.parse_options("linalg=library")).unrolled_linalg
+    assert not env_options.make_env({}).unrolled_linalg
+    with pytest.raises(SystemExit, match="unknown linalg"):
+        env_options.parse_options("linalg=lapack")
+
+
 def test_cg_solver_option_steps_the_mjx_env(bench):
     env_options, _ = bench
     import jax
