@@ -14,9 +14,9 @@ An option set is a comma list of ``key=value`` (keys left out keep the model's o
     unroll=N      unroll the scan over steps N times (MJX timing only)
     reset=whole   the automatic reset as a select over all of mjx.Data (MJX timing only)
     physics=only  mjx.step alone on the batch, no observation, reward, metrics or reset (MJX only)
-    linalg=L      MJX's dense Cholesky factor and solve: library (jax.scipy.linalg, the default:
-                  cuSOLVER/cuBLAS calls outside XLA's fusions on a GPU) or unrolled (written out
-                  for the arm's 3x3 matrices, envs/small_linalg.py; MJX only)
+    linalg=L      MJX's dense Cholesky factor and solve: unrolled (written out for the arm's 3x3
+                  matrices, envs/small_linalg.py; the env's default) or library (jax.scipy.linalg:
+                  cuSOLVER/cuBLAS calls outside XLA's fusions on a GPU); MJX only
 """
 
 from __future__ import annotations
@@ -77,10 +77,10 @@ def apply_options(model: mujoco.MjModel, opts: dict) -> mujoco.MjModel:
 def make_env(opts: dict) -> envs.Reacher3D:
     """A Reacher3D (touch sensor off, as it ships; ``on=sensor`` turns it on) with ``opts`` applied.
 
-    With physics=only its step is mjx.step alone; linalg=unrolled builds it with
-    ``unrolled_linalg=True``.
+    With physics=only its step is mjx.step alone; linalg=library builds it with
+    ``unrolled_linalg=False``.
     """
-    env = envs.Reacher3D(unrolled_linalg=opts.get("linalg") == "unrolled")
+    env = envs.Reacher3D(unrolled_linalg=opts.get("linalg", "unrolled") == "unrolled")
     apply_options(env.mj_model, opts)
     env.model = mjx.put_model(env.mj_model)
     env._blank = mjx.make_data(env.model)

@@ -38,8 +38,8 @@ def describe_variant(spec: str, iterations: int) -> str:
     """An option set in words, as the arm differs from it: ``1 iteration, no warm start, touch sensor``."""
     opts = parse_options(spec)
     if opts.get("physics") == "only":
-        unrolled = ", unrolled Cholesky" if opts.get("linalg") == "unrolled" else ""
-        return f"the same, `mjx.step` alone (no observation, reward, metrics or reset){unrolled}"
+        library = ", library Cholesky" if opts.get("linalg") == "library" else ""
+        return f"the same, `mjx.step` alone (no observation, reward, metrics or reset){library}"
     on, off = opts.get("on", "").split("+"), opts.get("off", "").split("+")
     words = [f"{iterations} iteration{'s' if iterations != 1 else ''}",
              "warm start" if "warmstart" in on else "no warm start",

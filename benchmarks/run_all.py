@@ -145,6 +145,11 @@ def run_env_solver(args, out: Path) -> None:
              "--json", out / "env_solver.json"), out, "env_solver")
 
 
+def run_env_linalg(args, out: Path) -> None:
+    _run(_py("benchmarks/env_variants.py", "--envs", 256, 4096, "--variant", "linalg=library", "--variant", "linalg=unrolled",
+             "--json", out / "env_linalg.json"), out, "env_linalg")
+
+
 def run_env_profile(args, out: Path) -> None:
     _run(_py("benchmarks/env_profile.py", "--envs", 256, "--steps", 50, "--out", out / "profile",
              "--variant", ENV_VARIANTS[0], "--variant", ""), out, "env_profile")
@@ -407,6 +412,16 @@ def headline_env(data: dict) -> list[tuple]:
     return out
 
 
+def headline_env_linalg(data: dict) -> list[tuple]:
+    """The 256-env step with the unrolled Cholesky (the env's default) against the library's."""
+    unrolled, library = (_row(data, variant=f"linalg={v}", num_envs=256) for v in ("unrolled", "library"))
+    if not unrolled:
+        return []
+    gain = f", {unrolled['steps_per_s'] / library['steps_per_s']:.2f}x the library Cholesky's {mega(library['steps_per_s'])}" if library else ""
+    return [("MJX env steps/s, 256 envs, unrolled Cholesky (default)", mega(unrolled["steps_per_s"]) + gain, ">= 1M",
+             _met(unrolled["steps_per_s"] >= 1e6))]
+
+
 def headline_throughput(data: dict) -> list[tuple]:
     r = _row(data, actor="snn", num_envs=256)
     return [("train step, SAN, 256 envs", f"{si3(r['env_steps_per_s'])} env steps/s, {r['updates_per_s']:,.0f} updates/s",
@@ -594,6 +609,8 @@ STAGES: dict[str, Stage] = {
                           "env_variants:render_markdown"),
     "env_solver": Stage("env_variants.py: the env step at 256 envs with MJX's CG solver instead of Newton",
                         run_env_solver, "env_variants:render_markdown"),
+    "env_linalg": Stage("env_variants.py: the env step at 256 / 4,096 envs with MJX's Cholesky unrolled (the default) "
+                        "and as library calls", run_env_linalg, "env_variants:render_markdown", headline=headline_env_linalg),
     "env_profile": Stage("env_profile.py: kernels per env step at 256 envs (profiler trace)", run_env_profile,
                          "env_profile:render_markdown"),
     "throughput": Stage("train_throughput.py: train step at 256 / 1,024 / 4,096 envs, SAN and MLP", run_throughput,

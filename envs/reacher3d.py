@@ -154,7 +154,7 @@ class Reacher3D:
         glide_steps: tuple[int, int] = (80, 150),
         target_elevation: str = "volume",
         start_poses: str = "task",
-        unrolled_linalg: bool = False,
+        unrolled_linalg: bool = True,
     ):
         """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
@@ -164,8 +164,9 @@ class Reacher3D:
         or "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
         elbow-up pose nearest their target); ``unrolled_linalg``: trace ``mjx.step`` with MJX's
         dense Cholesky factor and solve written out as fused arithmetic
-        (``small_linalg.unrolled_cholesky``) rather than library calls (cuSOLVER/cuBLAS on a GPU),
-        the same physics to float32 rounding."""
+        (``small_linalg.unrolled_cholesky``; the default, 1.4x the env steps/s at 256 and 4,096
+        envs on an H200, benchmarks/RESULTS.md section 1) or, with False, as library calls
+        (cuSOLVER/cuBLAS on a GPU): the same physics to float32 rounding."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:

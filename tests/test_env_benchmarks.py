@@ -43,7 +43,7 @@ def test_linalg_option_builds_the_env_with_the_unrolled_cholesky(bench):
     env_options, _ = bench
     assert env_options.make_env(env_options.parse_options("linalg=unrolled")).unrolled_linalg
     assert not env_options.make_env(env_options.parse_options("linalg=library")).unrolled_linalg
-    assert not env_options.make_env({}).unrolled_linalg
+    assert env_options.make_env({}).unrolled_linalg  # the env's default
     with pytest.raises(SystemExit, match="unknown linalg"):
         env_options.parse_options("linalg=lapack")
 

@@ -436,3 +436,15 @@ def test_recipe_stage_writes_the_file_its_name_says(run_all, monkeypatch, tmp_pa
     run_all.run_recipe(named, tmp_path)
     (cmd, name), = seen
     assert name == "recipe_triton" and cmd[cmd.index("--json") + 1] == str(tmp_path / "recipe_triton.json")
+
+
+def test_env_linalg_headline_gives_the_unrolled_step_and_its_gain(run_all, stored):
+    data = stored["env_linalg"]
+    (label, value, target, met), = run_all.headline_env_linalg(data)
+    unrolled = next(r for r in data["rows"] if r["variant"] == "linalg=unrolled" and r["num_envs"] == 256)
+    library = next(r for r in data["rows"] if r["variant"] == "linalg=library" and r["num_envs"] == 256)
+    assert value.startswith(run_all.mega(unrolled["steps_per_s"]))
+    assert f"{unrolled['steps_per_s'] / library['steps_per_s']:.2f}x" in value
+    assert met == ("yes" if unrolled["steps_per_s"] >= 1e6 else "no") and target == ">= 1M"
+    slower = {**data, "rows": [{**r, "steps_per_s": r["steps_per_s"] / 2} for r in data["rows"]]}
+    assert run_all.headline_env_linalg(slower)[0][3] == "no"

@@ -80,8 +80,8 @@ def test_mjx_step_lowers_without_library_calls_with_the_option():
         state = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))
         return jax.jit(jax.vmap(env.step)).lower(state, jnp.zeros((4, 3))).as_text()
 
-    assert _library_ops(lowered(envs.Reacher3D()))  # e.g. lapack_spotrf_ffi, lapack_strsm_ffi on a CPU
-    assert not _library_ops(lowered(envs.Reacher3D(unrolled_linalg=True)))
+    assert _library_ops(lowered(envs.Reacher3D(unrolled_linalg=False)))  # e.g. lapack_spotrf_ffi, lapack_strsm_ffi on a CPU
+    assert not _library_ops(lowered(envs.Reacher3D()))  # the default
     assert all(module.jax is jax for module in small_linalg.MJX_MODULES)
 
 
@@ -96,7 +96,7 @@ def test_rollouts_agree_with_and_without_the_option():
             return state, (state.data.qpos, state.data.qvel)
         return jax.jit(lambda s: jax.lax.scan(body, s, actions)[1])(jax.vmap(env.reset)(keys))
 
-    (qpos, qvel), (qpos_u, qvel_u) = rollout(envs.Reacher3D()), rollout(envs.Reacher3D(unrolled_linalg=True))
+    (qpos, qvel), (qpos_u, qvel_u) = rollout(envs.Reacher3D(unrolled_linalg=False)), rollout(envs.Reacher3D())
     assert np.abs(np.asarray(qpos[-1] - qpos[0])).max() > 0.5  # the arm moved
     # Measured on a CPU, 5 seeds of 32 envs x 200 steps: at most 7.2e-7 rad in qpos (1-3 float32
     # ulps at |qpos| ~ 1-3 rad) and 2.7e-5 rad/s in qvel (|qvel| up to 3.6 rad/s). The bounds
