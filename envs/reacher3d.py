@@ -29,7 +29,6 @@ last HOLD_STEPS steps; the reward's "reached before" flag is likewise not cleare
 
 from __future__ import annotations
 
-import contextlib
 import os
 
 import jax
@@ -279,7 +278,7 @@ class Reacher3D:
 
     def physics_step(self, data: mjx.Data) -> mjx.Data:
         """``mjx.step`` on this env's model, with the unrolled Cholesky if the env was built so."""
-        with small_linalg.unrolled_cholesky() if self.unrolled_linalg else contextlib.nullcontext():
+        with small_linalg.unrolled_cholesky(self.unrolled_linalg):  # False: the library calls, under the same lock
             return mjx.step(self.model, data)
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:

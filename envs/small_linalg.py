@@ -24,13 +24,16 @@ only in ``scipy.linalg.cho_factor`` and ``scipy.linalg.cho_solve``; the ``jax`` 
 and every other caller of ``jax.scipy.linalg`` are left alone, and the globals are put back
 when the block exits, by an exception too. It acts when MJX code runs in Python, that is when
 ``jax.jit``/``vmap`` trace it; a function compiled outside the block keeps the library calls.
-The swap is process-wide for those three modules while the block is open, so another thread
-tracing MJX at the same moment would get the unrolled functions too.
+The swap is process-wide for those three modules while the block is open, so the block holds
+a lock: ``unrolled_cholesky(False)`` takes the same lock without swapping, so a thread tracing
+MJX with the library calls never sees another thread's swap (``Reacher3D`` traces its
+``mjx.step`` in one or the other).
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 import types
 from collections.abc import Iterator
 
@@ -44,6 +47,7 @@ MAX_UNROLLED = 6  # n^3/6 multiply-adds in the factor: 36 at n = 6, where unroll
 
 # The MJX 3.17 modules whose code calls jax.scipy.linalg.cho_factor / cho_solve on dense models.
 MJX_MODULES = (_mjx_smooth, _mjx_forward, _mjx_solver)
+_SWAP_LOCK = threading.RLock()  # one swap at a time; re-entrant, so blocks nest in one thread
 
 
 def _unrollable(a: jax.Array) -> bool:
@@ -140,15 +144,18 @@ def _jax_with_unrolled_cholesky() -> types.ModuleType:
 
 
 @contextlib.contextmanager
-def unrolled_cholesky() -> Iterator[None]:
+def unrolled_cholesky(enabled: bool = True) -> Iterator[None]:
     """While open, MJX's dense Cholesky factor and solve trace as this module's unrolled ones
-    (module docstring: what it touches); the MJX modules' ``jax`` globals come back on exit."""
-    saved = [(module, module.__dict__["jax"]) for module in MJX_MODULES]
-    view = _jax_with_unrolled_cholesky()
-    try:
-        for module, _ in saved:
-            module.jax = view
-        yield
-    finally:
-        for module, original in saved:
-            module.jax = original
+    (module docstring: what it touches); the MJX modules' ``jax`` globals come back on exit.
+    ``enabled=False`` only holds the lock, so MJX traced inside keeps its library calls."""
+    with _SWAP_LOCK:
+        saved = [(module, module.__dict__["jax"]) for module in MJX_MODULES]
+        view = _jax_with_unrolled_cholesky() if enabled else None
+        try:
+            for module, original in saved:
+                module.jax = view if enabled else jax  # the library, also inside an enclosing swap
+            yield
+        finally:
+            for module, original in saved:
+                module.jax = original
+

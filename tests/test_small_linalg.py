@@ -2,6 +2,8 @@
 under MJX, and the arm stepped with it against the arm stepped without."""
 
 import re
+import threading
+import time
 
 import jax
 import jax.numpy as jnp
@@ -74,6 +76,30 @@ def test_switch_scopes_to_mjx_and_restores_after_an_exception():
     assert all(module.jax is jax for module in small_linalg.MJX_MODULES)
     assert jax.scipy.linalg.cho_factor is original
 
+
+
+def test_switch_is_one_thread_at_a_time_and_nests():
+    """Threads tracing with and without the swap each see only their own choice."""
+    seen = {True: [], False: []}
+
+    def trace(enabled):
+        for _ in range(200):
+            with small_linalg.unrolled_cholesky(enabled):
+                time.sleep(0)  # let the other thread run while the block is open
+                seen[enabled].append(all(m.jax.scipy.linalg.cho_factor is small_linalg.cho_factor
+                                         for m in small_linalg.MJX_MODULES))
+
+    threads = [threading.Thread(target=trace, args=(enabled,)) for enabled in (True, False)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert all(seen[True]) and not any(seen[False])
+    with small_linalg.unrolled_cholesky():
+        with small_linalg.unrolled_cholesky(False):  # the library inside a swap
+            assert all(m.jax is jax for m in small_linalg.MJX_MODULES)
+        assert all(m.jax.scipy.linalg.cho_factor is small_linalg.cho_factor for m in small_linalg.MJX_MODULES)
+    assert all(m.jax is jax for m in small_linalg.MJX_MODULES)
 
 def test_mjx_step_lowers_without_library_calls_with_the_option():
     def lowered(env):
