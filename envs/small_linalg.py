@@ -150,10 +150,10 @@ def unrolled_cholesky(enabled: bool = True) -> Iterator[None]:
     ``enabled=False`` only holds the lock, so MJX traced inside keeps its library calls."""
     with _SWAP_LOCK:
         saved = [(module, module.__dict__["jax"]) for module in MJX_MODULES]
-        view = _jax_with_unrolled_cholesky() if enabled else None
+        replacement = _jax_with_unrolled_cholesky() if enabled else jax  # jax: the library, also inside a swap
         try:
-            for module, original in saved:
-                module.jax = view if enabled else jax  # the library, also inside an enclosing swap
+            for module in MJX_MODULES:
+                module.jax = replacement
             yield
         finally:
             for module, original in saved:
