@@ -33,6 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 _MANY_ENVS = ["--num-envs", "1024", "--batch-size", "4096", "--updates-per-iter", "4", "--iters-per-chunk", "100", "--n-step", "3"]
 _NOISE = ["--exploration-noise-min", "0.001", "--exploration-noise-max", "0.4"]
 _CRITIC = ["--critic-widths", "512,512", "--critic-layer-norm", "true"]
+_TF32 = ["--network-precision", "default"]
 CANDIDATES = {
     "default": ["--num-envs", "256"],  # the README's command
     # 1,024 envs, 4x the batch, half the updates per iteration (16 replays per transition
@@ -45,9 +46,14 @@ CANDIDATES = {
     # the recipe compiled without XLA's Triton GEMMs: 44% off a cold compile, +5.9% chunk time
     # (benchmarks/results/compile_levers.json); does the whole run gain?
     "n3_1024_noise_no_triton": _MANY_ENVS + _NOISE,
+    # the networks' matmuls on TF32 tensor cores (the physics stays float32): the updates are most
+    # of an iteration (RESULTS section 2), and their GEMMs run in float32 without tensor cores today
+    "n3_1024_noise_tf32": _MANY_ENVS + _NOISE + _TF32,
+    "n3_1024_noise_tf32_no_triton": _MANY_ENVS + _NOISE + _TF32,
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
-CANDIDATE_XLA_FLAGS = {"n3_1024_noise_no_triton": "--xla_gpu_enable_triton_gemm=false"}
+_NO_TRITON = "--xla_gpu_enable_triton_gemm=false"
+CANDIDATE_XLA_FLAGS = {"n3_1024_noise_no_triton": _NO_TRITON, "n3_1024_noise_tf32_no_triton": _NO_TRITON}
 
 
 def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
@@ -72,6 +78,7 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     s = json.loads(summary_path.read_text())
     first = s.get("first_success")
     row.update(compile_s=s["compile_s"], train_s=s["train_s"], eval_s=s["eval_s"], run_wall_s=s["wall_s"],
+               **{name: s[name] for name in ("setup_s", "init_s", "write_s") if name in s},
                env_steps=s["env_steps"], device=s["device"], last_eval=s["last_eval"],
                reached_095=first is not None,
                first_095_run_wall_s=first["wall_s"] if first else None,

@@ -243,7 +243,8 @@ def _recipe_name(args) -> str:
 def run_recipe(args, out: Path) -> None:
     name = _recipe_name(args)
     _run(_py("benchmarks/recipe_probe.py", *[w for c in args.recipe_candidates for w in ("--candidate", c)],
-             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--json", out / f"{name}.json"), out, name)
+             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--out", out / f"{name}_runs",
+             "--json", out / f"{name}.json"), out, name)  # the runs' policies stay, for evaluate.py on fresh targets
 
 
 def run_sim2sim(args, out: Path) -> None:

@@ -18,7 +18,7 @@ import json
 import shutil
 import signal
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -64,10 +64,43 @@ LOG_FIELDS = (
 )
 
 
-class _Logger:
-    """CSV log, optional TensorBoard events and the printed progress line."""
+class _Background:
+    """One worker thread for a run's slow writes that the loop need not wait for (TensorBoard
+    events; not orbax, whose saves must not overlap), done in the order given. A write that failed raises on the
+    loop's thread at the next ``submit`` or at ``close``, so no error is lost."""
 
-    def __init__(self, run_dir: Path, append: bool, echo: Callable[[str], None]):
+    def __init__(self):
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="snntd3-writes")
+        self.pending: list[Future] = []
+
+    def submit(self, fn: Callable[..., Any], *args) -> Future:
+        self.raise_failed()
+        future = self.pool.submit(fn, *args)
+        self.pending.append(future)
+        return future
+
+    def raise_failed(self) -> None:
+        """Raises the first failed write among those done; forgets the ones that succeeded."""
+        running = []
+        for future in self.pending:
+            if not future.done():
+                running.append(future)
+            elif future.exception() is not None:
+                raise future.exception()
+        self.pending = running
+
+    def close(self, check: bool = True) -> None:
+        """Waits for every write; ``check`` raises the first that failed."""
+        self.pool.shutdown(wait=True)
+        if check:
+            self.raise_failed()
+
+
+class _Logger:
+    """CSV log, optional TensorBoard events and the printed progress line. TensorBoard (whose
+    import can take seconds: torch) is opened and written on the background thread."""
+
+    def __init__(self, run_dir: Path, append: bool, echo: Callable[[str], None], background: _Background):
         self.path = run_dir / "log.csv"
         new = not (append and self.path.is_file())
         self.file = open(self.path, "w" if new else "a", newline="")
@@ -75,20 +108,31 @@ class _Logger:
         if new:
             self.writer.writeheader()
         self.echo = echo
-        self.tensorboard = _tensorboard_writer(run_dir / "tensorboard")
+        self.background = background
+        self.tensorboard = background.submit(_tensorboard_writer, run_dir / "tensorboard")
 
     def row(self, row: dict[str, Any]) -> None:
         self.writer.writerow(row)
         self.file.flush()
-        if self.tensorboard is not None:
-            for key, value in row.items():
-                if key not in ("chunk", "env_steps") and value not in ("", None):
-                    self.tensorboard.add_scalar(key, float(value), int(row["env_steps"]))
+        scalars = {key: float(value) for key, value in row.items()
+                   if key not in ("chunk", "env_steps") and value not in ("", None)}
+        self.background.submit(self._tensorboard_row, scalars, int(row["env_steps"]))
+
+    def _tensorboard_row(self, scalars: dict[str, float], step: int) -> None:
+        writer = self.tensorboard.result()
+        if writer is not None:
+            for key, value in scalars.items():
+                writer.add_scalar(key, value, step)
 
     def close(self) -> None:
+        """Closes the CSV now and TensorBoard after the writes queued before it."""
         self.file.close()
-        if self.tensorboard is not None:
-            self.tensorboard.close()
+        self.background.submit(self._close_tensorboard)
+
+    def _close_tensorboard(self) -> None:
+        writer = self.tensorboard.result()
+        if writer is not None:
+            writer.close()
 
 
 def _tensorboard_writer(path: Path):
@@ -193,6 +237,8 @@ def run_training(
     hp = config.hyperparams()
     checkpoints = RunCheckpoints(run_dir)
     logger = None
+    background = _Background()
+    phases = {"setup_s": 0.0, "init_s": 0.0, "write_s": 0.0}  # the wall clock that is not compile, training or evaluation
     stop = {"requested": False}
 
     def on_sigint(signum, frame):
@@ -205,6 +251,7 @@ def run_training(
     try:
         key = jax.random.PRNGKey(config.seed)
         mesh = sharding.make_mesh(devices)
+        phases["setup_s"] = time.perf_counter() - wall_start
         multi = mesh.devices.size > 1
         if multi and executable_cache is not None:
             echo(f"executable cache: not used with {mesh.devices.size} devices (one device only)")
@@ -219,7 +266,9 @@ def run_training(
         else:
             compiled, compile_s = _cached_or_compiled(config, trainer, key, hp, executable_cache, echo)
             init, chunk_fn, eval_fn = compiled["init"], compiled["chunk"], compiled["evaluate"]
-        state = init(key, hp)
+        start = time.perf_counter()
+        state = jax.block_until_ready(init(key, hp))
+        phases["init_s"] = time.perf_counter() - start
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
         if resume and checkpoints.latest_step() is not None:
             state, meta = checkpoints.restore(state)
@@ -240,7 +289,7 @@ def run_training(
             f"{config.iters_per_chunk} iterations x {config.updates_per_iter} updates; "
             f"compiled in {compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}"
         )
-        logger = _Logger(run_dir, append=resume, echo=echo) if primary else None
+        logger = _Logger(run_dir, append=resume, echo=echo, background=background) if primary else None
         eval_key = jax.random.PRNGKey(config.seed + EVAL_SEED_OFFSET)
         last_saved = meta["chunk"]
         chunk = meta["chunk"]
@@ -309,11 +358,14 @@ def run_training(
                     meta["first_success"] = record
                 if primary and _better(record, meta.get("best_eval")):
                     meta["best_eval"] = record
+                    start = time.perf_counter()  # on this thread: orbax's saves must not overlap
                     _replace_policy(run_dir / BEST_POLICY, config, state.learner.actor_params, {"best_eval": record})
+                    phases["write_s"] += time.perf_counter() - start
                 if config.stop_success > 0 and success >= config.stop_success:
                     stop["requested"] = True
                     checked = " in both evaluations" if "confirm" in record else ""
                     echo(f"evaluation: reached and held both >= {config.stop_success}{checked} (lowest {success:.3f}): stopping")
+            start = time.perf_counter()
             if logger is not None:
                 logger.row(row)
                 echo(_progress_line(config, chunk, row))
@@ -321,6 +373,8 @@ def run_training(
             if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
                 checkpoints.save(chunk, state, jsonable(meta))
                 last_saved = chunk
+            phases["write_s"] += time.perf_counter() - start
+        start = time.perf_counter()
         if chunk != last_saved:
             checkpoints.save(chunk, state, jsonable(meta))
         summary = {
@@ -332,6 +386,7 @@ def run_training(
             "train_s": meta["train_s"],
             "eval_s": meta.get("eval_s", 0.0),
             "wall_s": time.perf_counter() - wall_start,
+            **phases,
             "finished": chunk >= config.total_chunks or meta["first_success"] is not None,
             "last_eval": meta["evals"][-1] if meta["evals"] else None,
             "first_success": meta["first_success"],
@@ -339,12 +394,19 @@ def run_training(
         }
         if primary:
             export_policy(run_dir / "policy", config, state.learner.actor_params, info={"trained": summary})
+            if logger is not None:
+                logger.close()
+                logger = None
+            background.close()  # the best policy and TensorBoard are whole before the summary says so
+            summary["write_s"] = phases["write_s"] + time.perf_counter() - start  # the plot below excepted
+            summary["wall_s"] = time.perf_counter() - wall_start
             (run_dir / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
             _plot_curve(run_dir)
         return summary
     finally:
         if logger is not None:
             logger.close()
+        background.close(check=False)  # after an error: finish what was queued; the error in flight is the one raised
         checkpoints.close()
         if previous_handler is not None:
             signal.signal(signal.SIGINT, previous_handler)

@@ -436,6 +436,7 @@ def test_recipe_stage_writes_the_file_its_name_says(run_all, monkeypatch, tmp_pa
     run_all.run_recipe(named, tmp_path)
     (cmd, name), = seen
     assert name == "recipe_triton" and cmd[cmd.index("--json") + 1] == str(tmp_path / "recipe_triton.json")
+    assert cmd[cmd.index("--out") + 1] == str(tmp_path / "recipe_triton_runs")  # the policies stay with the results
 
 
 def test_env_linalg_headline_gives_the_unrolled_step_and_its_gain(run_all, stored):
