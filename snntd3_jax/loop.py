@@ -166,26 +166,26 @@ def training_programs(trainer, key: jax.Array, hp, state_shape=None) -> dict[str
     ``state_shape`` (a TrainState or its shapes) saves tracing ``init`` where one is at hand.
     """
     state_shape = jax.eval_shape(trainer.init, key, hp) if state_shape is None else state_shape
-    return {
-        "init": (trainer.init, (key, hp), False),
+    return {  # the longest compile first: _compile_all starts each as soon as it is lowered
         "chunk": (trainer.chunk, (state_shape, hp), True),
         "evaluate": (lambda params, k: trainer.evaluate(params, k, hp), (state_shape.learner.actor_params, key), False),
+        "init": (trainer.init, (key, hp), False),
     }
 
 
 def _compile_all(programs: dict[str, tuple]) -> tuple[dict[str, Any], float]:
     """AOT-compiles ``{name: (fn, args, donate)}``; returns ({name: compiled}, seconds).
 
-    Lowering (Python) runs in turn; the XLA compilations run concurrently in threads, since
-    XLA releases the GIL and a GPU host has cores to spare while one program compiles.
+    Tracing and lowering (Python, holding the GIL) run in turn, in the order given; each
+    program's XLA compilation starts in a thread as soon as it is lowered, so the next one is
+    traced while the first compiles (XLA releases the GIL, and a GPU host has cores to spare).
     """
     start = time.perf_counter()
-    lowered = {
-        name: jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*args)
-        for name, (fn, args, donate) in programs.items()
-    }
-    with ThreadPoolExecutor(len(lowered)) as pool:
-        futures = {name: pool.submit(low.compile) for name, low in lowered.items()}
+    with ThreadPoolExecutor(len(programs)) as pool:
+        futures = {
+            name: pool.submit(jax.jit(fn, donate_argnums=(0,) if donate else ()).lower(*args).compile)
+            for name, (fn, args, donate) in programs.items()
+        }
         compiled = {name: future.result() for name, future in futures.items()}
     return compiled, time.perf_counter() - start
 
