@@ -87,6 +87,15 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     return row
 
 
+def _rest_of_run(row: dict) -> str:
+    """The run's wall clock that is not compile, training or evaluation, with its parts where the
+    run's summary gave them."""
+    rest = row["run_wall_s"] - row["compile_s"] - row["train_s"] - row["eval_s"]
+    if "setup_s" not in row:
+        return f"{rest:.1f} s"
+    return f"{rest:.1f} s ({row['setup_s']:.1f}, {row['init_s']:.1f}, {row['write_s']:.1f})"
+
+
 def render_markdown(data: dict) -> str:
     """One row per candidate and seed: process wall clock, compile, training, and when 0.95 came."""
     from _tables import markdown_table
@@ -95,17 +104,19 @@ def render_markdown(data: dict) -> str:
     for r in data["rows"]:
         if "error" in r:
             rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s",
-                         f"failed: {r['error']}", None, None, None, None, None])
+                         f"failed: {r['error']}", None, None, None, None, None, None, None, None])
             continue
         last = r["last_eval"] or {}
         at = f"**{r['first_095_run_wall_s']:.0f} s**" if r["reached_095"] else f"not in {data['time_budget_s']:.0f} s of training"
         rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s", f"{r['compile_s']:.0f} s",
                      f"{r['train_s']:.0f} s", at, f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else None,
                      f"{r['env_steps'] / 1e6:.2f}M",
-                     f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}"])
+                     f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}",
+                     f"{r['eval_s']:.1f} s", _rest_of_run(r), f"{r['process_wall_s'] - r['run_wall_s']:.1f} s"])
     header = ["candidate", "seed", "cache", "process wall, start to exit", "compile", "training", "0.95 at (run wall)",
-              "env steps then", "env steps at exit", "last evaluation reached / held"]
-    align = "lrlrrrrrrl"
+              "env steps then", "env steps at exit", "last evaluation reached / held", "evaluations",
+              "rest of the run (setup, init, writes)", "outside the run (imports, exit)"]
+    align = "lrlrrrrrrlrrr"
     if any("host" in r for r in data["rows"]):  # rows gathered on several hosts say which
         header.insert(0, "host")
         rows = [[r.get("host")] + row for r, row in zip(data["rows"], rows)]

@@ -449,3 +449,12 @@ def test_env_linalg_headline_gives_the_unrolled_step_and_its_gain(run_all, store
     assert met == ("yes" if unrolled["steps_per_s"] >= 1e6 else "no") and target == ">= 1M"
     slower = {**data, "rows": [{**r, "steps_per_s": r["steps_per_s"] / 2} for r in data["rows"]]}
     assert run_all.headline_env_linalg(slower)[0][3] == "no"
+
+
+def test_recipe_table_accounts_for_the_run_outside_training(run_all, stored):
+    row = {**stored["recipe"]["rows"][1], "process_wall_s": 58.0, "run_wall_s": 50.0, "compile_s": 20.0, "train_s": 20.0,
+           "eval_s": 3.0, "setup_s": 1.0, "init_s": 0.5, "write_s": 2.0}
+    text = run_all.render_block("recipe", {**stored["recipe"], "rows": [row]})
+    assert "| 3.0 s | 7.0 s (1.0, 0.5, 2.0) | 8.0 s |" in text  # evaluations, the rest with its parts, outside
+    older = {k: v for k, v in row.items() if k not in ("setup_s", "init_s", "write_s")}
+    assert "| 3.0 s | 7.0 s | 8.0 s |" in run_all.render_block("recipe", {**stored["recipe"], "rows": [older]})
