@@ -31,8 +31,10 @@ def test_writes_run_in_order_off_the_callers_thread():
     assert seen == [(i, False) for i in range(20)]
 
 
-def test_tensorboard_is_opened_off_the_loop_and_gets_every_row(tmp_path, monkeypatch):
-    """A TensorBoard writer that takes a second to open (torch's import) does not hold up training."""
+def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_clock(tmp_path, monkeypatch):
+    """A TensorBoard writer that takes a second to open (torch's import) does not hold up training
+    and gets every row; setup, compile, init, training, evaluation and writes are disjoint parts
+    of the run's wall clock."""
     written, opened_on = [], []
 
     class SlowWriter:
@@ -52,11 +54,6 @@ def test_tensorboard_is_opened_off_the_loop_and_gets_every_row(tmp_path, monkeyp
     assert opened_on == [False]
     steps = sorted({step for key, step in written if key == "held_rate"})
     assert len(steps) == summary["chunks"] and written[-1] == ("closed", -1)
-
-
-def test_the_summary_accounts_for_the_wall_clock(tmp_path):
-    """setup, compile, init, training, evaluation and writes are disjoint parts of the run's wall clock."""
-    summary = run_training(tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 2), tmp_path / "run", echo=lambda s: None)
     parts = ("setup_s", "compile_s", "init_s", "train_s", "eval_s", "write_s")
     assert all(summary[name] > 0 for name in parts)
     assert sum(summary[name] for name in parts) <= summary["wall_s"] + 0.05
