@@ -66,8 +66,8 @@ LOG_FIELDS = (
 
 class _Background:
     """One worker thread for a run's slow writes that the loop need not wait for (TensorBoard
-    events; not orbax, whose saves must not overlap), done in the order given. A write that failed raises on the
-    loop's thread at the next ``submit`` or at ``close``, so no error is lost."""
+    events; not orbax, whose saves must not overlap), done in the order given. A write that
+    failed raises on the loop's thread at the next ``submit`` or at ``close``, so no error is lost."""
 
     def __init__(self):
         self.pool = ThreadPoolExecutor(1, thread_name_prefix="snntd3-writes")
@@ -397,7 +397,7 @@ def run_training(
             if logger is not None:
                 logger.close()
                 logger = None
-            background.close()  # the best policy and TensorBoard are whole before the summary says so
+            background.close()  # TensorBoard's queued events are written before the summary says the run ended
             summary["write_s"] = phases["write_s"] + time.perf_counter() - start  # the plot below excepted
             summary["wall_s"] = time.perf_counter() - wall_start
             (run_dir / "summary.json").write_text(json.dumps(jsonable(summary), indent=2) + "\n")
