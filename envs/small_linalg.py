@@ -33,6 +33,7 @@ MJX with the library calls never sees another thread's swap (``Reacher3D`` trace
 from __future__ import annotations
 
 import contextlib
+import functools
 import threading
 import types
 from collections.abc import Iterator
@@ -138,7 +139,9 @@ def _overlay(base: types.ModuleType, **replaced) -> types.ModuleType:
     return view
 
 
+@functools.cache
 def _jax_with_unrolled_cholesky() -> types.ModuleType:
+    """``jax`` as the MJX modules see it inside the swap; built once."""
     linalg = _overlay(jax.scipy.linalg, cho_factor=cho_factor, cho_solve=cho_solve)
     return _overlay(jax, scipy=_overlay(jax.scipy, linalg=linalg))
 

@@ -13,6 +13,7 @@ Ctrl-C aborts.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import shutil
@@ -20,7 +21,7 @@ import signal
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import jax
 import numpy as np
@@ -266,9 +267,8 @@ def run_training(
         else:
             compiled, compile_s = _cached_or_compiled(config, trainer, key, hp, executable_cache, echo)
             init, chunk_fn, eval_fn = compiled["init"], compiled["chunk"], compiled["evaluate"]
-        start = time.perf_counter()
-        state = jax.block_until_ready(init(key, hp))
-        phases["init_s"] = time.perf_counter() - start
+        with _timed(phases, "init_s"):
+            state = jax.block_until_ready(init(key, hp))
         meta: dict[str, Any] = {"chunk": 0, "train_s": 0.0, "evals": [], "first_success": None}
         if resume and checkpoints.latest_step() is not None:
             state, meta = checkpoints.restore(state)
@@ -334,9 +334,8 @@ def run_training(
                 echo(f"time budget of {config.time_budget_s:.0f}s of training reached: stopping")
             final = chunk >= config.total_chunks or stop["requested"]
             if (config.eval_every and chunk % config.eval_every == 0) or final:
-                start = time.perf_counter()
-                summary = eval_fn(state.learner.actor_params, jax.random.fold_in(eval_key, chunk)).summary()
-                meta["eval_s"] = meta.get("eval_s", 0.0) + time.perf_counter() - start
+                with _timed(meta, "eval_s"):
+                    summary = eval_fn(state.learner.actor_params, jax.random.fold_in(eval_key, chunk)).summary()
                 row.update(
                     eval_reached_rate=summary["reached_rate"],
                     eval_held_rate=summary["held_rate"],
@@ -347,10 +346,9 @@ def run_training(
                 success, _ = _score(record)
                 target = config.stop_success or 0.95  # what counts as a first success
                 if config.stop_confirm and success >= target:
-                    start = time.perf_counter()
                     confirm_key = jax.random.fold_in(jax.random.fold_in(eval_key, chunk), CONFIRM_FOLD)
-                    record["confirm"] = eval_fn(state.learner.actor_params, confirm_key).summary()
-                    meta["eval_s"] += time.perf_counter() - start
+                    with _timed(meta, "eval_s"):
+                        record["confirm"] = eval_fn(state.learner.actor_params, confirm_key).summary()
                     success = _confirmed_score(record)
                     echo(f"confirmation on fresh targets: reached {record['confirm']['reached_rate']:.3f}, "
                          f"held {record['confirm']['held_rate']:.3f}")
@@ -358,22 +356,20 @@ def run_training(
                     meta["first_success"] = record
                 if primary and _better(record, meta.get("best_eval")):
                     meta["best_eval"] = record
-                    start = time.perf_counter()  # on this thread: orbax's saves must not overlap
-                    _replace_policy(run_dir / BEST_POLICY, config, state.learner.actor_params, {"best_eval": record})
-                    phases["write_s"] += time.perf_counter() - start
+                    with _timed(phases, "write_s"):  # on this thread: orbax's saves must not overlap
+                        _replace_policy(run_dir / BEST_POLICY, config, state.learner.actor_params, {"best_eval": record})
                 if config.stop_success > 0 and success >= config.stop_success:
                     stop["requested"] = True
                     checked = " in both evaluations" if "confirm" in record else ""
                     echo(f"evaluation: reached and held both >= {config.stop_success}{checked} (lowest {success:.3f}): stopping")
-            start = time.perf_counter()
-            if logger is not None:
-                logger.row(row)
-                echo(_progress_line(config, chunk, row))
             meta["chunk"] = chunk
-            if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
-                checkpoints.save(chunk, state, jsonable(meta))
-                last_saved = chunk
-            phases["write_s"] += time.perf_counter() - start
+            with _timed(phases, "write_s"):
+                if logger is not None:
+                    logger.row(row)
+                    echo(_progress_line(config, chunk, row))
+                if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
+                    checkpoints.save(chunk, state, jsonable(meta))
+                    last_saved = chunk
         start = time.perf_counter()
         if chunk != last_saved:
             checkpoints.save(chunk, state, jsonable(meta))
@@ -439,6 +435,16 @@ def _replace_policy(policy_dir: Path, config: TrainConfig, actor_params, info: d
         policy_dir.rename(stale)
     fresh.rename(policy_dir)
     shutil.rmtree(stale, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _timed(totals: dict[str, float], key: str) -> Iterator[None]:
+    """Adds the seconds the block takes to ``totals[key]`` (0 if absent)."""
+    start = time.perf_counter()
+    try:
+        yield
+    finally:
+        totals[key] = totals.get(key, 0.0) + time.perf_counter() - start
 
 
 def _main_thread() -> bool:

@@ -77,7 +77,6 @@ def test_switch_scopes_to_mjx_and_restores_after_an_exception():
     assert jax.scipy.linalg.cho_factor is original
 
 
-
 def test_switch_is_one_thread_at_a_time_and_nests():
     """Threads tracing with and without the swap each see only their own choice."""
     seen = {True: [], False: []}
@@ -100,6 +99,7 @@ def test_switch_is_one_thread_at_a_time_and_nests():
             assert all(m.jax is jax for m in small_linalg.MJX_MODULES)
         assert all(m.jax.scipy.linalg.cho_factor is small_linalg.cho_factor for m in small_linalg.MJX_MODULES)
     assert all(m.jax is jax for m in small_linalg.MJX_MODULES)
+
 
 def test_mjx_step_lowers_without_library_calls_with_the_option():
     def lowered(env):
