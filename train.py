@@ -103,7 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     from snntd3_jax import runtime, sharding
 
     sharding.initialize_distributed()  # a no-op unless a multi-host launch is detected
-    runtime.configure(config.matmul_precision, compilation_cache=not args.no_compile_cache)
+    try:
+        runtime.configure(config.matmul_precision, compilation_cache=not args.no_compile_cache,
+                          triton_gemm=config.triton_gemm)
+    except ValueError as err:
+        print(f"train.py: error: {err}", file=sys.stderr)
+        return 2
     from snntd3_jax.loop import TrainingDiverged, run_training
 
     if args.sweep is not None:

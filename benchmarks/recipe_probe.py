@@ -50,6 +50,10 @@ CANDIDATES = {
     # of an iteration (RESULTS section 2), and their GEMMs run in float32 without tensor cores today
     "n3_1024_noise_tf32": _MANY_ENVS + _NOISE + _TF32,
     "n3_1024_noise_tf32_no_triton": _MANY_ENVS + _NOISE + _TF32,
+    # the last one through train.py's own options, as a user would type it, stopping only when
+    # two evaluations on 1,000 fresh targets each reach 0.96 (a first 0.95 holds 0.93-0.95 on
+    # new targets); checkpoints by time (every 60 s), the default since
+    "fast": _MANY_ENVS + _NOISE + _TF32 + ["--triton-gemm", "false", "--stop-success", "0.96", "--stop-confirm", "true"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
 _NO_TRITON = "--xla_gpu_enable_triton_gemm=false"
@@ -58,7 +62,8 @@ CANDIDATE_XLA_FLAGS = {"n3_1024_noise_no_triton": _NO_TRITON, "n3_1024_noise_tf3
 
 def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
     run_dir = out / f"{name}_seed{seed}"
-    cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), "--stop-success", "0.95",
+    stop = [] if "--stop-success" in options else ["--stop-success", "0.95"]  # a candidate may stop higher
+    cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), *stop,
            "--time-budget-s", str(budget), "--out", str(run_dir), "--overwrite"]
     env = dict(os.environ, SNNTD3_CACHE_DIR=str(cache_dir))
     xla_flags = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), CANDIDATE_XLA_FLAGS.get(name, "")) if x)

@@ -120,8 +120,11 @@ class TrainConfig:
     stop_confirm: bool = False
     """Before stopping (and before counting a first success), evaluate again on as many fresh targets;
     both evaluations must reach the rate, so that one lucky draw does not end a run."""
-    checkpoint_every: int = 8
-    """Chunks between checkpoints (the last one is always written)."""
+    checkpoint_every: int = 0
+    """Chunks between checkpoints (0: by time alone, see checkpoint_every_s; the last one is always written)."""
+    checkpoint_every_s: float = 60.0
+    """Seconds of wall clock after which the next chunk is checkpointed (0: by chunks alone). A
+    checkpoint holds the replay buffer (170 MB at 1,024 envs) and takes about 0.5 s to write."""
     time_budget_s: float = 0.0
     """Stop after this many seconds of training, compile and evaluation excluded (0: no limit)."""
     success_radius: float = 0.005
@@ -142,6 +145,12 @@ class TrainConfig:
     network_precision: str = "highest"
     """Precision of the actor's and critics' matmuls alone (the physics keeps matmul_precision):
     'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores."""
+
+    triton_gemm: bool = True
+    """XLA's Triton GEMM kernels on a GPU (its default). False leaves the matmuls to cuBLAS, which
+    XLA does not autotune per fusion: a cold compile takes a fraction of the time. A process-wide
+    XLA flag, so it must be set before JAX starts its backend: train.py does that
+    (``runtime.configure``)."""
 
     delay_loop: str = "unroll"
     """The policy_delay critic updates of one actor-update block: 'unroll' (a traced copy each) or 'scan'."""
@@ -194,8 +203,8 @@ class TrainConfig:
             errors.append(f"gamma must be in (0, 1), got {self.gamma}")
         if not 0 < self.leak <= 1:
             errors.append(f"leak must be in (0, 1], got {self.leak}")
-        if self.warmup_steps < 0 or self.eval_every < 0 or self.checkpoint_every < 0 or self.time_budget_s < 0:
-            errors.append("warmup_steps, eval_every, checkpoint_every and time_budget_s must be >= 0")
+        if min(self.warmup_steps, self.eval_every, self.checkpoint_every, self.checkpoint_every_s, self.time_budget_s) < 0:
+            errors.append("warmup_steps, eval_every, checkpoint_every, checkpoint_every_s and time_budget_s must be >= 0")
         if self.matmul_precision not in ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16"):
             errors.append(f"matmul_precision {self.matmul_precision!r} is not a JAX precision")
         if self.network_precision not in ("highest", "high", "default"):

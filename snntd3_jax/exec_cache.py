@@ -41,7 +41,7 @@ from jax.experimental import serialize_executable
 from snntd3_jax.config import TrainConfig
 
 # Fields read only by the host loop, never by a traced program.
-HOST_ONLY_FIELDS = ("seed", "total_steps", "eval_every", "stop_success", "checkpoint_every", "time_budget_s")
+HOST_ONLY_FIELDS = ("seed", "total_steps", "eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
 _TAG_BYTES = 32
 _SOURCES = (Path(__file__).resolve().parent, Path(__file__).resolve().parents[1] / "envs")
 

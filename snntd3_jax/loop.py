@@ -3,7 +3,7 @@
 The host never touches the hot loop: each call runs ``iters_per_chunk`` iterations on the
 device, and between calls the host reads a few scalars, prints a progress line, appends to
 ``log.csv`` (and TensorBoard where it is installed), evaluates every ``eval_every`` chunks,
-and checkpoints every ``checkpoint_every`` chunks. Each evaluation that beats the earlier ones
+and checkpoints after every ``checkpoint_every`` chunks or ``checkpoint_every_s`` seconds. Each evaluation that beats the earlier ones
 (the lower of its reached and held rates, then held) rewrites ``policy_best/``; evaluations
 draw fresh targets each time, so a fresh-seed ``evaluate.py`` is the honest figure for it. A
 non-finite loss or parameter stops the run before anything is written, so the last checkpoint
@@ -26,7 +26,7 @@ from typing import Any, Callable, Iterator
 import jax
 import numpy as np
 
-from snntd3_jax import sharding
+from snntd3_jax import runtime, sharding
 from snntd3_jax.checkpoint import RunCheckpoints, export_policy, jsonable, write_config
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.trainer import ChunkMetrics, make_train
@@ -228,6 +228,7 @@ def run_training(
     ``exec_cache.ExecutableCache``, one device only) loads the compiled programs from it when it
     has them and stores them when it has not.
     """
+    runtime.set_triton_gemm(config.triton_gemm)  # before the backend starts, or a one-line error
     run_dir = Path(run_dir).resolve()
     run_dir.mkdir(parents=True, exist_ok=True)
     primary = jax.process_index() == 0  # with several hosts only process 0 writes logs and files
@@ -291,7 +292,7 @@ def run_training(
         )
         logger = _Logger(run_dir, append=resume, echo=echo, background=background) if primary else None
         eval_key = jax.random.PRNGKey(config.seed + EVAL_SEED_OFFSET)
-        last_saved = meta["chunk"]
+        last_saved, last_saved_at = meta["chunk"], time.perf_counter()
         chunk = meta["chunk"]
         chunks_here = 0
         while chunk < config.total_chunks and not stop["requested"]:
@@ -367,9 +368,11 @@ def run_training(
                 if logger is not None:
                     logger.row(row)
                     echo(_progress_line(config, chunk, row))
-                if (config.checkpoint_every and chunk % config.checkpoint_every == 0) or final:
+                by_chunks = config.checkpoint_every and chunk % config.checkpoint_every == 0
+                by_time = config.checkpoint_every_s and time.perf_counter() - last_saved_at >= config.checkpoint_every_s
+                if by_chunks or by_time or final:
                     checkpoints.save(chunk, state, jsonable(meta))
-                    last_saved = chunk
+                    last_saved, last_saved_at = chunk, time.perf_counter()
         start = time.perf_counter()
         if chunk != last_saved:
             checkpoints.save(chunk, state, jsonable(meta))

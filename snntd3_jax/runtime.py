@@ -16,12 +16,46 @@ def default_cache_dir() -> Path:
     return base / "snntd3_jax" / "xla"
 
 
-def configure(matmul_precision: str = "highest", compilation_cache: bool | str | Path = True) -> None:
-    """Sets the float32 matmul precision and enables the persistent compilation cache.
+TRITON_GEMM_OFF = "--xla_gpu_enable_triton_gemm=false"
+
+
+def xla_flag_set(flag: str) -> bool:
+    """Whether ``$XLA_FLAGS`` holds ``flag`` (name and value)."""
+    return flag in os.environ.get("XLA_FLAGS", "").split()
+
+
+def _backend_started() -> bool:
+    from jax._src import xla_bridge
+
+    started = getattr(xla_bridge, "backends_are_initialized", None)
+    return bool(started()) if started is not None else bool(getattr(xla_bridge, "_backends", {}))
+
+
+def set_triton_gemm(enabled: bool) -> None:
+    """Turns XLA's Triton GEMMs off (``enabled=False``) for this process, before JAX starts its backend.
+
+    Raises ValueError when the backend has started without the flag, since XLA reads its flags
+    once. A user's own ``--xla_gpu_enable_triton_gemm`` in ``$XLA_FLAGS`` is left as it is.
+    """
+    if enabled or xla_flag_set(TRITON_GEMM_OFF):
+        return
+    flags = os.environ.get("XLA_FLAGS", "").split()
+    if any(f.split("=")[0] == TRITON_GEMM_OFF.split("=")[0] for f in flags):
+        return  # the user chose
+    if _backend_started():
+        raise ValueError(f"triton_gemm=False needs XLA_FLAGS={TRITON_GEMM_OFF} before JAX starts; "
+                         "call snntd3_jax.runtime.configure first or set the variable")
+    os.environ["XLA_FLAGS"] = " ".join([*flags, TRITON_GEMM_OFF])
+
+
+def configure(matmul_precision: str = "highest", compilation_cache: bool | str | Path = True,
+              triton_gemm: bool = True) -> None:
+    """Sets the float32 matmul precision, XLA's Triton GEMMs and the persistent compilation cache.
 
     'highest' keeps float32 matmuls in full float32 on GPUs (no TF32), which MJX's
     physics and our resume-equality guarantees rely on.
     """
+    set_triton_gemm(triton_gemm)
     jax.config.update("jax_default_matmul_precision", matmul_precision)
     if compilation_cache:
         path = default_cache_dir() if compilation_cache is True else Path(compilation_cache)

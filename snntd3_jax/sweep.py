@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from snntd3_jax import runtime
 from snntd3_jax.checkpoint import export_policy, write_config
 from snntd3_jax.config import HYPERPARAMETERS, HyperParams, TrainConfig
 from snntd3_jax.loop import EVAL_SEED_OFFSET
@@ -154,6 +155,7 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
     """Trains every member of the sweep; returns the rows written to sweep.csv and the final learners."""
     sweep = parse_sweep(spec)
     configs = members(base, sweep)
+    runtime.set_triton_gemm(base.triton_gemm)
     out_dir = Path(out_dir).resolve()
     out_dir.mkdir(parents=True, exist_ok=True)
     write_config(out_dir, base)

@@ -1,6 +1,7 @@
 """End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
 
 import dataclasses
+import importlib.util
 import json
 import shutil
 import subprocess
@@ -27,6 +28,25 @@ TINY_ARGS = [
 
 def run_cli(*args):
     return subprocess.run([sys.executable, *args], cwd=ROOT, capture_output=True, text=True, timeout=600)
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(f"_cli_{name}", ROOT / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def main_in_process(capsys, script, *args):
+    """``script``'s main() in this process: (exit code, stdout, stderr); an escaping exception fails the test.
+
+    Most error cases run this way instead of in a new interpreter, which would import JAX each
+    time; one case of each kind still runs as a real process.
+    """
+    capsys.readouterr()
+    code = _script(script.removesuffix(".py")).main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
 
 
 @pytest.fixture(scope="module")
@@ -84,26 +104,29 @@ def test_a_run_directory_with_a_run_is_kept_unless_overwrite(trained_run, tmp_pa
     assert len((copy / "log.csv").read_text().splitlines()) == 1 + 2  # header and the new run's two chunks
 
 
-def test_run_directory_problems_are_one_line(tmp_path):
+def test_run_directory_problems_are_one_line(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
+    result = run_cli("train.py", *TINY_ARGS, "--out", str(a_file))
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and "is a file" in result.stderr, result.stderr
     for out, words in ((a_file, "is a file"), (a_file / "below", f"{a_file} is a file")):
         for extra in ([], ["--sweep", "seed=0,1"]):
-            result = run_cli("train.py", *TINY_ARGS, "--out", str(out), *extra)
-            assert result.returncode == 2 and result.stderr.count("\n") == 1 and words in result.stderr, result.stderr
+            code, _, err = main_in_process(capsys, "train.py", *TINY_ARGS, "--out", out, *extra)
+            assert code == 2 and err.count("\n") == 1 and words in err, err
 
 
-def test_output_paths_that_cannot_be_written_fail_before_the_work(tmp_path):
+def test_output_paths_that_cannot_be_written_fail_before_the_work(tmp_path, capsys):
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     release = str(ROOT / "checkpoints" / "reacher3d_snn")
-    for command in (["evaluate.py", "--checkpoint", release, "--json", str(tmp_path)],
-                    ["evaluate.py", "--checkpoint", release, "--imu", "synthetic", "--plot", str(a_file / "p.png")],
-                    ["-m", "snntd3_jax.export", "--checkpoint", release, "--nir", str(tmp_path)]):
-        result = run_cli(*command)
-        assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
-        assert ("is a folder, not a file" in result.stderr) or (f"{a_file} is a file" in result.stderr), result.stderr
-        assert result.stdout == "", "nothing is evaluated or exported"
+    results = [main_in_process(capsys, "evaluate.py", "--checkpoint", release, "--json", tmp_path),
+               main_in_process(capsys, "evaluate.py", "--checkpoint", release, "--imu", "synthetic", "--plot", a_file / "p.png")]
+    export = run_cli("-m", "snntd3_jax.export", "--checkpoint", release, "--nir", str(tmp_path))
+    results.append((export.returncode, export.stdout, export.stderr))
+    for code, out, err in results:
+        assert code == 2 and err.count("\n") == 1, err
+        assert ("is a folder, not a file" in err) or (f"{a_file} is a file" in err), err
+        assert out == "", "nothing is evaluated or exported"
 
 
 def test_clear_run_removes_only_the_runs_outputs(tmp_path):
@@ -126,14 +149,14 @@ def test_train_help_documents_every_option():
     assert "Parallel MJX environments" in result.stdout
 
 
-def test_evaluate_rejects_missing_and_foreign_checkpoints(tmp_path):
+def test_evaluate_rejects_missing_and_foreign_checkpoints(tmp_path, capsys):
     missing = run_cli("evaluate.py", "--checkpoint", str(tmp_path / "nothing"))
     assert missing.returncode == 2 and missing.stderr.strip().count("\n") == 0 and "not found" in missing.stderr
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "policy.json").write_text(json.dumps({"format": "something-else"}))
-    result = run_cli("evaluate.py", "--checkpoint", str(foreign))
-    assert result.returncode == 2 and result.stderr.strip().count("\n") == 0 and "not a snntd3_jax policy" in result.stderr
+    code, _, err = main_in_process(capsys, "evaluate.py", "--checkpoint", foreign)
+    assert code == 2 and err.strip().count("\n") == 0 and "not a snntd3_jax policy" in err
 
 
 def final_state(run_dir, config):
@@ -199,18 +222,18 @@ RELEASED = ROOT / "checkpoints" / "reacher3d_snn"
 IMU_DATA = ROOT / "tests" / "data"
 
 
-def test_evaluate_imu_replays_myo_exports_without_a_rest(tmp_path):
+def test_evaluate_imu_replays_myo_exports_without_a_rest(tmp_path, capsys):
     out = tmp_path / "myo.json"
-    result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(IMU_DATA / "myo_spec_2s.csv"),
-                     "--json", str(out))
-    assert result.returncode == 0, result.stderr
-    assert "units: time us (detected" in result.stdout and "calibration: stillest window" in result.stdout
+    code, stdout, err = main_in_process(capsys, "evaluate.py", "--checkpoint", RELEASED, "--imu", IMU_DATA / "myo_spec_2s.csv",
+                                        "--json", out)
+    assert code == 0, err
+    assert "units: time us (detected" in stdout and "calibration: stillest window" in stdout
     figures = json.loads(out.read_text())
     assert figures["calibration"]["mode"] == "auto:stillest" and figures["trials"] >= 1
     assert figures["orientation"] == "kalman" and figures["units"].startswith("units:")
-    device = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(IMU_DATA / "myo_capture"),
-                     "--orientation", "device", "--calibration", "start:0.3", "--json", str(out))
-    assert device.returncode == 0, device.stderr
+    code, _, err = main_in_process(capsys, "evaluate.py", "--checkpoint", RELEASED, "--imu", IMU_DATA / "myo_capture",
+                                   "--orientation", "device", "--calibration", "start:0.3", "--json", out)
+    assert code == 0, err
     figures = json.loads(out.read_text())
     assert figures["orientation"] == "device" and figures["calibration"]["window_s"][0] == 0.0
 
@@ -229,20 +252,22 @@ def _bad_inputs(tmp_path):
     }
 
 
-def test_evaluate_imu_input_errors_are_one_line(tmp_path):
-    import importlib.util
-
-    for name, (args, phrase) in _bad_inputs(tmp_path).items():
+def test_evaluate_imu_input_errors_are_one_line(tmp_path, capsys):
+    for number, (name, (args, phrase)) in enumerate(_bad_inputs(tmp_path).items()):
         if name == "no vqf" and importlib.util.find_spec("vqf") is not None:
             continue
-        result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", *args)
-        assert result.returncode == 2, (name, result.stderr)
-        assert "Traceback" not in result.stderr and result.stderr.strip().count("\n") == 0, (name, result.stderr)
-        assert phrase in result.stderr and result.stderr.startswith("evaluate.py: error: "), (name, result.stderr)
+        if number == 0:  # a real process: exit code and stderr as a shell sees them
+            result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", *args)
+            code, err = result.returncode, result.stderr
+        else:
+            code, _, err = main_in_process(capsys, "evaluate.py", "--checkpoint", RELEASED, "--imu", *args)
+        assert code == 2, (name, err)
+        assert "Traceback" not in err and err.strip().count("\n") == 0, (name, err)
+        assert phrase in err and err.startswith("evaluate.py: error: "), (name, err)
 
 
-def test_evaluate_imu_randomly_corrupted_files_never_trace_back(tmp_path):
-    """A few of the fuzz test's corruptions through the CLI: a result (0) or one line (2)."""
+def test_evaluate_imu_randomly_corrupted_files_never_trace_back(tmp_path, capsys):
+    """A few of the fuzz test's corruptions through the CLI's main(): a result (0) or one line (2)."""
     sys.path.insert(0, str(ROOT / "tests"))
     from test_imu_fuzz import corrupt
 
@@ -251,7 +276,7 @@ def test_evaluate_imu_randomly_corrupted_files_never_trace_back(tmp_path):
     for case in range(4):
         path = tmp_path / f"corrupt{case}.csv"
         path.write_bytes(corrupt(base, rng))
-        result = run_cli("evaluate.py", "--checkpoint", str(RELEASED), "--imu", str(path))
-        assert result.returncode in (0, 2) and "Traceback" not in result.stderr, result.stderr
-        if result.returncode == 2:
-            assert result.stderr.strip().count("\n") == 0 and f"corrupt{case}.csv" in result.stderr
+        code, _, err = main_in_process(capsys, "evaluate.py", "--checkpoint", RELEASED, "--imu", path)
+        assert code in (0, 2), err
+        if code == 2:
+            assert err.strip().count("\n") == 0 and f"corrupt{case}.csv" in err

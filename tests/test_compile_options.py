@@ -98,3 +98,26 @@ def test_shared_env_step_gives_the_same_chunk():
     np.testing.assert_allclose(float(ma.critic_loss), float(mb.critic_loss), rtol=1e-5)
     np.testing.assert_allclose(np.asarray(ea.final_distance), np.asarray(eb.final_distance), rtol=1e-5, atol=1e-7)
     assert float(ma.critic_loss) > 0  # the learner ran in the chunk
+
+
+def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    from snntd3_jax import runtime
+
+    code = ("import os, jax; from snntd3_jax import runtime; runtime.configure(triton_gemm=False, compilation_cache=False); "
+            "jax.devices(); print(os.environ['XLA_FLAGS'])")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [runtime.TRITON_GEMM_OFF]
+    # here the backend has started without the flag: too late, and said in one line
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0")
+    with pytest.raises(ValueError, match="before JAX starts"):
+        runtime.set_triton_gemm(False)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_triton_gemm=true")  # the user's own choice is kept
+    runtime.set_triton_gemm(False)
+    assert os.environ["XLA_FLAGS"] == "--xla_gpu_enable_triton_gemm=true"
+    runtime.set_triton_gemm(True)  # the default changes nothing

@@ -16,7 +16,11 @@ def test_short_run_beats_random_policy_at_a_wide_radius():
     )
     trainer = make_train(config)
     hp = config.hyperparams()
-    state, metrics = jax.jit(trainer.train)(jax.random.PRNGKey(0), hp)
+    # Compiled at XLA's default backend optimisation, not conftest.py's level 0: this test is mostly
+    # training, which runs about 1.5x slower at level 0 (115 s against 76 s for the file on 2 cores).
+    key = jax.random.PRNGKey(0)
+    train = jax.jit(trainer.train).lower(key, hp).compile({"xla_backend_optimization_level": 3})
+    state, metrics = train(key, hp)
     key = jax.random.PRNGKey(7)  # evaluation targets, not the training seed's
     trained = jax.jit(lambda p: trainer.evaluate(p, key, hp))(state.learner.actor_params).summary()
 

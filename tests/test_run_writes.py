@@ -58,3 +58,15 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
     assert all(summary[name] > 0 for name in parts)
     assert sum(summary[name] for name in parts) <= summary["wall_s"] + 0.05
     assert summary["write_s"] > 0.01  # the checkpoint and the policies, at least
+
+
+@pytest.mark.parametrize("every_s, saved", [(1e9, [3]), (1e-9, [1, 2, 3])])
+def test_checkpoints_follow_the_wall_clock(tmp_path, every_s, saved):
+    """With checkpoint_every 0, a checkpoint is due once checkpoint_every_s has passed since the
+    last one; the last chunk's is always written."""
+    from snntd3_jax.checkpoint import RunCheckpoints
+
+    config = tiny_config(checkpoint_every=0, checkpoint_every_s=every_s, total_steps=48)  # 3 chunks
+    summary = run_training(config, tmp_path / "run", echo=lambda s: None)
+    assert summary["chunks"] == 3
+    assert RunCheckpoints(tmp_path / "run", read_only=True).manager.all_steps() == saved
