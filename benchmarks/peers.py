@@ -91,8 +91,8 @@ SWEEP = {
 SMOKE = dict(episode_length=20, eval_episodes=8, budget_s=20.0, eval_interval_s=5.0)
 PPO_SMOKE = dict(num_envs=4, batch_size=4, unroll_length=5, num_minibatches=4, num_updates_per_batch=1)
 SAC_SMOKE = dict(num_envs=4, batch_size=16, grad_updates_per_step=1, min_replay_size=32, max_replay_size=1024)
-OURS_SMOKE = dict(num_envs=4, batch_size=16, hidden=16, timesteps=2, updates_per_iter=2, warmup_steps=32,
-                  iters_per_chunk=4, buffer_size=1024)
+OURS_SMOKE = dict(num_envs=4, batch_size=16, hidden=16, timesteps=2, updates_per_iter=2, warmup_steps=16,
+                  iters_per_chunk=4, buffer_size=256)
 
 
 class PeersError(Exception):

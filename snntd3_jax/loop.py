@@ -3,12 +3,12 @@
 The host never touches the hot loop: each call runs ``iters_per_chunk`` iterations on the
 device, and between calls the host reads a few scalars, prints a progress line, appends to
 ``log.csv`` (and TensorBoard where it is installed), evaluates every ``eval_every`` chunks,
-and checkpoints after every ``checkpoint_every`` chunks or ``checkpoint_every_s`` seconds. Each evaluation that beats the earlier ones
-(the lower of its reached and held rates, then held) rewrites ``policy_best/``; evaluations
-draw fresh targets each time, so a fresh-seed ``evaluate.py`` is the honest figure for it. A
-non-finite loss or parameter stops the run before anything is written, so the last checkpoint
-stays the last good one. Ctrl-C finishes the chunk in flight, checkpoints and exits; a second
-Ctrl-C aborts.
+and checkpoints after ``checkpoint_every`` chunks or ``checkpoint_every_s`` seconds. Each
+evaluation that beats the earlier ones (the lower of its reached and held rates, then held)
+rewrites ``policy_best/``; evaluations draw fresh targets each time, so a fresh-seed
+``evaluate.py`` is the honest figure for it. A non-finite loss or parameter stops the run
+before anything is written, so the last checkpoint stays the last good one. Ctrl-C finishes
+the chunk in flight, checkpoints and exits; a second Ctrl-C aborts.
 """
 
 from __future__ import annotations
@@ -240,6 +240,8 @@ def run_training(
     checkpoints = RunCheckpoints(run_dir)
     logger = None
     background = _Background()
+    if jax.process_index() == 0:
+        background.submit(_import_plotting)
     phases = {"setup_s": 0.0, "init_s": 0.0, "write_s": 0.0}  # the wall clock that is not compile, training or evaluation
     stop = {"requested": False}
 
@@ -458,17 +460,15 @@ def _main_thread() -> bool:
 
 def _plot_curve(run_dir: Path) -> None:
     """learning_curve.png from log.csv: training return and success rates against env steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: a figure of its own, drawn by Agg
 
     with open(run_dir / "log.csv") as f:
         rows = list(csv.DictReader(f))
     if not rows:
         return
     steps = np.array([float(r["env_steps"]) for r in rows]) / 1e6
-    fig, (ax_return, ax_success) = plt.subplots(1, 2, figsize=(11, 4))
+    fig = Figure(figsize=(11, 4))
+    ax_return, ax_success = fig.subplots(1, 2)
     ax_return.plot(steps, [float(r["episode_return"]) for r in rows])
     ax_return.set(xlabel="env steps (millions)", ylabel="episode return (training episodes)")
     for name, style in (("reached_rate", "-"), ("held_rate", "--")):
@@ -483,4 +483,14 @@ def _plot_curve(run_dir: Path) -> None:
     ax_success.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(run_dir / "learning_curve.png", dpi=110)
-    plt.close(fig)
+
+
+def _import_plotting() -> None:
+    """Imports matplotlib's figure and Agg canvas (about 1 s) while the programs compile, so the
+    learning curve at the end of the run costs only its drawing. A failed import is left for
+    the plot itself to report."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    except ImportError:
+        pass
