@@ -57,6 +57,9 @@ LEVERS = {
     "no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {}),
     "autotune_1_no_triton_gemm": ("--xla_gpu_autotune_level=1 --xla_gpu_enable_triton_gemm=false", {}),
     "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
+    # the networks' matmuls in TF32 (the physics stays float32), with and without Triton GEMMs
+    "tf32": ("", {"network_precision": "default"}),
+    "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),
 }
 PROGRAMS = ("init", "chunk", "evaluate")
 
