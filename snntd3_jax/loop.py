@@ -240,7 +240,7 @@ def run_training(
     checkpoints = RunCheckpoints(run_dir)
     logger = None
     background = _Background()
-    if jax.process_index() == 0:
+    if primary:
         background.submit(_import_plotting)
     phases = {"setup_s": 0.0, "init_s": 0.0, "write_s": 0.0}  # the wall clock that is not compile, training or evaluation
     stop = {"requested": False}

@@ -19,29 +19,22 @@ def default_cache_dir() -> Path:
 TRITON_GEMM_OFF = "--xla_gpu_enable_triton_gemm=false"
 
 
-def xla_flag_set(flag: str) -> bool:
-    """Whether ``$XLA_FLAGS`` holds ``flag`` (name and value)."""
-    return flag in os.environ.get("XLA_FLAGS", "").split()
-
-
 def _backend_started() -> bool:
-    from jax._src import xla_bridge
+    from jax._src import xla_bridge  # no public API says whether the backend has started
 
-    started = getattr(xla_bridge, "backends_are_initialized", None)
-    return bool(started()) if started is not None else bool(getattr(xla_bridge, "_backends", {}))
+    return bool(xla_bridge.backends_are_initialized())
 
 
 def set_triton_gemm(enabled: bool) -> None:
     """Turns XLA's Triton GEMMs off (``enabled=False``) for this process, before JAX starts its backend.
 
     Raises ValueError when the backend has started without the flag, since XLA reads its flags
-    once. A user's own ``--xla_gpu_enable_triton_gemm`` in ``$XLA_FLAGS`` is left as it is.
+    once. A user's own ``--xla_gpu_enable_triton_gemm`` in ``$XLA_FLAGS`` (either value) is kept.
     """
-    if enabled or xla_flag_set(TRITON_GEMM_OFF):
-        return
     flags = os.environ.get("XLA_FLAGS", "").split()
-    if any(f.split("=")[0] == TRITON_GEMM_OFF.split("=")[0] for f in flags):
-        return  # the user chose
+    name = TRITON_GEMM_OFF.split("=")[0]
+    if enabled or any(f.split("=")[0] == name for f in flags):
+        return
     if _backend_started():
         raise ValueError(f"triton_gemm=False needs XLA_FLAGS={TRITON_GEMM_OFF} before JAX starts; "
                          "call snntd3_jax.runtime.configure first or set the variable")
