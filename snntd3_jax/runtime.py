@@ -22,7 +22,8 @@ TRITON_GEMM_OFF = "--xla_gpu_enable_triton_gemm=false"
 def _backend_started() -> bool:
     from jax._src import xla_bridge  # no public API says whether the backend has started
 
-    return bool(xla_bridge.backends_are_initialized())
+    started = getattr(xla_bridge, "backends_are_initialized", None)  # private: guard a rename
+    return bool(started()) if started is not None else bool(getattr(xla_bridge, "_backends", {}))
 
 
 def set_triton_gemm(enabled: bool) -> None:
