@@ -243,7 +243,8 @@ def _recipe_name(args) -> str:
 def run_recipe(args, out: Path) -> None:
     name = _recipe_name(args)
     _run(_py("benchmarks/recipe_probe.py", *[w for c in args.recipe_candidates for w in ("--candidate", c)],
-             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--out", out / f"{name}_runs",
+             "--seeds", *args.seeds, "--time-budget", args.recipe_budget_s, "--cache", args.recipe_cache,
+             *([f"--extra={args.recipe_extra}"] if args.recipe_extra else []), "--out", out / f"{name}_runs",
              "--json", out / f"{name}.json"), out, name)  # the runs' policies stay, for evaluate.py on fresh targets
 
 
@@ -853,6 +854,11 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--recipe-candidates", nargs="+", default=["default", "n3_1024_noise"],
                         help="recipe stage: candidates of benchmarks/recipe_probe.py")
     parser.add_argument("--recipe-budget-s", type=float, default=60, help="recipe stage: seconds of training per run")
+    parser.add_argument("--recipe-cache", choices=["cold", "warm"], default="cold",
+                        help="recipe stage: an empty compilation cache per run, or one cache for all (each candidate's "
+                             "first run fills it, the later ones start warm)")
+    parser.add_argument("--recipe-extra", default="", metavar="OPTIONS",
+                        help="recipe stage: train.py options added to every run, e.g. --recipe-extra=--executable-cache")
     parser.add_argument("--recipe-name", default=None, metavar="NAME",
                         help="recipe stage: the results file NAME.json (default recipe), so that another comparison "
                              "keeps a table of its own")

@@ -437,6 +437,20 @@ def test_recipe_stage_writes_the_file_its_name_says(run_all, monkeypatch, tmp_pa
     (cmd, name), = seen
     assert name == "recipe_triton" and cmd[cmd.index("--json") + 1] == str(tmp_path / "recipe_triton.json")
     assert cmd[cmd.index("--out") + 1] == str(tmp_path / "recipe_triton_runs")  # the policies stay with the results
+    assert cmd[cmd.index("--cache") + 1] == "cold" and not any(w.startswith("--extra") for w in cmd)
+
+
+def test_recipe_stage_passes_a_shared_cache_and_extra_options_on(run_all, monkeypatch, tmp_path):
+    args = run_all._parser().parse_args(["--out", "d", "--stages", "recipe", "--recipe-cache", "warm",
+                                         "--recipe-extra=--executable-cache"])
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name: seen.append(cmd))
+    run_all.run_recipe(args, tmp_path)
+    (cmd,), = [seen]
+    assert cmd[cmd.index("--cache") + 1] == "warm" and "--extra=--executable-cache" in cmd
+    probe = importlib.import_module("recipe_probe")  # the probe parses the words as run_all passes them
+    words = [str(w) for w in cmd[cmd.index("--candidate"):]]
+    assert probe.main([*words, "--list"]) == {}
 
 
 def test_env_linalg_headline_gives_the_unrolled_step_and_its_gain(run_all, stored):
