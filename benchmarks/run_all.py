@@ -220,14 +220,18 @@ def run_sb3_control(args, out: Path) -> None:
 
 
 def _scan_name(args) -> str:
+    if args.scan_candidate:
+        return f"scan_{args.scan_candidate}"
     return {"highest": "scan", "default": "scan_tf32"}.get(args.scan_precision, f"scan_{args.scan_precision}")
 
 
 def run_scan(args, out: Path) -> None:
-    name = _scan_name(args)  # the float32 and the TF32 scans are two files
-    _run(_py("benchmarks/scan_scaling.py", "--members", *args.scan_members, "--num-envs", args.num_envs,
-             "--iters-per-chunk", 25, "--warmup-steps", 0, "--network-precision", args.scan_precision,
-             "--json", out / f"{name}.json"), out, name)
+    name = _scan_name(args)  # the float32, the TF32 and a candidate's scans are files of their own
+    # a recipe_probe.py candidate brings its own envs and precision; the defaults take this call's
+    config = (["--candidate", args.scan_candidate] if args.scan_candidate
+              else ["--num-envs", args.num_envs, "--network-precision", args.scan_precision])
+    _run(_py("benchmarks/scan_scaling.py", "--members", *args.scan_members, *config, "--iters-per-chunk", 25,
+             "--warmup-steps", 0, "--json", out / f"{name}.json"), out, name)
 
 
 def run_peers(args, out: Path) -> None:
@@ -842,6 +846,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--throughput-envs", type=int, nargs="+", default=[256, 1024, 4096])
     parser.add_argument("--iters-per-chunk", type=int, default=50, help="throughput stage: iterations per timed chunk")
     parser.add_argument("--scan-members", type=int, nargs="+", default=[1, 16, 64])
+    parser.add_argument("--scan-candidate", default=None, metavar="NAME",
+                        help="scan stage: the members' config from this benchmarks/recipe_probe.py candidate "
+                             "(its envs and precision; results in scan_NAME.json)")
     parser.add_argument("--scan-precision", default="highest", choices=["highest", "high", "default"],
                         help="scan stage: the networks' matmul precision (train.py --network-precision)")
     parser.add_argument("--compile-levers", nargs="+", default=["default"], metavar="LEVER",

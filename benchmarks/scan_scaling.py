@@ -11,12 +11,18 @@ program, while the others compiled too) and device memory per member (state byte
 temporaries) are reported apart.
 
     python benchmarks/scan_scaling.py --members 1 16 64 --json scan.json
+    python benchmarks/scan_scaling.py --members 1 16 --candidate fast   # a recipe of recipe_probe.py
+
+``--candidate NAME`` takes the members' config from ``train.py`` with that recipe_probe.py
+candidate's options (its stopping options play no part here); the options given here beside it
+override it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -25,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from _tables import fixed, markdown_table, show_and_save, si3
+from snntd3_jax import runtime
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.sweep import stack_hyperparams
 from snntd3_jax.trainer import make_train
@@ -70,6 +77,27 @@ def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats
     }
 
 
+def candidate_config(name: str) -> TrainConfig:
+    """The TrainConfig that ``train.py`` builds from recipe_probe.py's candidate ``name``."""
+    from recipe_probe import CANDIDATES, ROOT
+
+    if name not in CANDIDATES:
+        raise SystemExit(f"scan_scaling.py: unknown candidate {name!r}: choose from {', '.join(CANDIDATES)}")
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import train
+
+    return train.config_from_args(train.build_parser().parse_args(CANDIDATES[name]))
+
+
+def base_config(args: argparse.Namespace) -> TrainConfig:
+    """The members' shared config: a candidate's (or the defaults), with the options given here on top."""
+    base = candidate_config(args.candidate) if args.candidate else TrainConfig(num_envs=256, iters_per_chunk=50)
+    given = {k: getattr(args, k) for k in ("num_envs", "iters_per_chunk", "actor", "warmup_steps", "network_precision")
+             if getattr(args, k) is not None}
+    return dataclasses.replace(base, **given)
+
+
 def render_markdown(data: dict) -> str:
     """One row per member count: chunk time, its ratio to one member, throughput, memory, compile."""
     one = next((r["chunk_s"] for r in data["rows"] if r["members"] == 1), None)
@@ -94,18 +122,21 @@ def _thousands(x):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--members", type=int, nargs="+", default=[1, 16, 64])
-    parser.add_argument("--num-envs", type=int, default=256)
-    parser.add_argument("--iters-per-chunk", type=int, default=50)
+    parser.add_argument("--candidate", default=None, metavar="NAME",
+                        help="the members' config: this benchmarks/recipe_probe.py candidate's train.py options "
+                             "(default: the defaults with 256 envs, chunks of 50 iterations)")
+    parser.add_argument("--num-envs", type=int, default=None)
+    parser.add_argument("--iters-per-chunk", type=int, default=None)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--actor", default="snn")
-    parser.add_argument("--warmup-steps", type=int, default=TrainConfig.warmup_steps)
-    parser.add_argument("--network-precision", default=TrainConfig.network_precision, choices=["highest", "high", "default"],
+    parser.add_argument("--actor", default=None, choices=["snn", "mlp"])
+    parser.add_argument("--warmup-steps", type=int, default=None)
+    parser.add_argument("--network-precision", default=None, choices=["highest", "high", "default"],
                         help="matmul precision of actor and critics ('default': TF32 on a GPU); physics stays 'highest'")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
+    base = base_config(args)
+    runtime.set_triton_gemm(base.triton_gemm)  # before the backend starts, as train.py does
     jax.config.update("jax_default_matmul_precision", "highest")
-    base = TrainConfig(num_envs=args.num_envs, iters_per_chunk=args.iters_per_chunk, actor=args.actor,
-                       warmup_steps=args.warmup_steps, network_precision=args.network_precision)
     start = time.perf_counter()
     with ThreadPoolExecutor(len(args.members)) as pool:  # XLA compiles concurrently (GIL released)
         futures = [pool.submit(compile_members, base, m) for m in args.members]
@@ -120,10 +151,11 @@ def main() -> None:
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
     for r in rows:
         r["time_vs_one_member"] = r["chunk_s"] / one
-    print(f"\n{jax.devices()[0].device_kind}, {args.actor} actor, {args.num_envs} envs per member, "
-          f"{args.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk, "
-          f"network precision {args.network_precision!r}")
-    results = {"device": jax.devices()[0].device_kind, "config": dataclasses.asdict(base), "rows": rows}
+    print(f"\n{jax.devices()[0].device_kind}, {base.actor} actor, {base.num_envs} envs per member, "
+          f"{base.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk, "
+          f"network precision {base.network_precision!r}")
+    results = {"device": jax.devices()[0].device_kind, "candidate": args.candidate, "config": dataclasses.asdict(base),
+               "rows": rows}
     show_and_save(results, render_markdown, args.json)
 
 

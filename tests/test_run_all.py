@@ -472,3 +472,15 @@ def test_recipe_table_accounts_for_the_run_outside_training(run_all, stored):
     assert "| 3.0 s | 7.0 s (1.0, 0.5, 2.0) | 8.0 s |" in text  # evaluations, the rest with its parts, outside
     older = {k: v for k, v in row.items() if k not in ("setup_s", "init_s", "write_s")}
     assert "| 3.0 s | 7.0 s | 8.0 s |" in run_all.render_block("recipe", {**stored["recipe"], "rows": [older]})
+
+
+def test_scan_stage_with_a_candidate_takes_its_config_and_a_file_of_its_own(run_all, monkeypatch, tmp_path):
+    parse = run_all._parser().parse_args
+    seen = []
+    monkeypatch.setattr(run_all, "_run", lambda cmd, out, name: seen.append((cmd, name)))
+    plain, fast = parse(["--out", "d", "--stages", "scan"]), parse(["--out", "d", "--stages", "scan", "--scan-candidate", "fast"])
+    assert run_all._output("scan", plain) == "scan" and run_all._output("scan", fast) == "scan_fast"
+    run_all.run_scan(fast, tmp_path)
+    (cmd, name), = seen
+    assert name == "scan_fast" and cmd[cmd.index("--candidate") + 1] == "fast"
+    assert "--num-envs" not in cmd and "--network-precision" not in cmd  # the candidate's own

@@ -84,3 +84,18 @@ def test_a_candidates_xla_flags_reach_its_process_only(monkeypatch, tmp_path):
     plain, no_triton = seen[str(tmp_path / "n3_1024_noise_seed0")], seen[str(tmp_path / "n3_1024_noise_no_triton_seed0")]
     assert plain == "--xla_caller_flag=1"
     assert no_triton == "--xla_caller_flag=1 --xla_gpu_enable_triton_gemm=false" and row["xla_flags"] == no_triton
+
+
+def test_a_scan_takes_a_candidates_config_and_the_options_given_beside_it(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    scan = importlib.import_module("scan_scaling")
+    options = dict(candidate=None, num_envs=None, iters_per_chunk=None, actor=None, warmup_steps=None,
+                   network_precision=None)
+    plain = scan.base_config(argparse.Namespace(**options))
+    assert (plain.num_envs, plain.iters_per_chunk, plain.n_step, plain.triton_gemm) == (256, 50, 1, True)
+    fast = scan.base_config(argparse.Namespace(**{**options, "candidate": "fast"}))
+    assert (fast.num_envs, fast.batch_size, fast.n_step, fast.network_precision, fast.triton_gemm) == (1024, 4096, 3, "default", False)
+    smaller = scan.base_config(argparse.Namespace(**{**options, "candidate": "fast", "num_envs": 8}))
+    assert smaller.num_envs == 8 and smaller.batch_size == 4096 and smaller.exploration_range
+    with pytest.raises(SystemExit, match="unknown candidate"):
+        scan.base_config(argparse.Namespace(**{**options, "candidate": "no_such_recipe"}))
