@@ -15,13 +15,15 @@ every contender alike.
     python benchmarks/peers.py --contenders snn brax_ppo --sweep --json runs/peers_ppo.json
     python benchmarks/peers.py --render runs/peers.json runs/peers_ppo.json --markdown peers.md --plot peers.png
     python benchmarks/peers.py --smoke --contenders snn brax_ppo --json /tmp/peers.json   # CPU, seconds
+    python benchmarks/peers.py --contenders snn brax_ppo --ours-options "--num-envs 1024 --n-step 3" --json runs/p.json
 
 A call that times a Brax contender always runs our SAN first, on the same card, so that every
 ratio in the table comes from one call (``snn`` is added when missing).
 
 Contenders:
 
-* ``snn`` and ``mlp``: ``TrainConfig()`` defaults with that actor; the same programs
+* ``snn`` and ``mlp``: ``TrainConfig()`` defaults with that actor, or the ``train.py`` options
+  of ``--ours-options`` (a recipe other than the defaults, shown in the table); the same programs
   ``train.py`` compiles (``snntd3_jax.loop.training_programs``), run chunk by chunk here
   instead of through ``run_training`` because that loop's budget leaves out compile and
   evaluation, scores on a new key at each evaluation and writes checkpoints inside the run.
@@ -51,10 +53,12 @@ are those of training between the first and the last scoring point, scoring time
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -178,7 +182,8 @@ def run_ours(actor: str, scorer: Scorer, overrides: dict, smoke: bool) -> dict[s
     from snntd3_jax.trainer import make_train
 
     sizes = dict(OURS_SMOKE, episode_length=scorer.episode_length) if smoke else {}
-    config = TrainConfig(actor=actor, eval_episodes=scorer.episodes, total_steps=10**12, **sizes, **overrides)
+    # the scoring sets the targets and the stop: a recipe's sizes apply, its eval and stop settings do not
+    config = TrainConfig(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes, "total_steps": 10**12})
     trainer = make_train(config)
     hp = config.hyperparams()
     key = jax.random.PRNGKey(config.seed)
@@ -292,15 +297,17 @@ def worker(args) -> int:
     """One contender in this process; writes its result JSON to ``args.result``."""
     from snntd3_jax import runtime
 
-    runtime.configure(args.matmul_precision, compilation_cache=False)
+    overrides = json.loads(args.overrides)
+    ours = args.worker in ("snn", "mlp")  # a recipe may turn XLA's Triton GEMMs off, before JAX starts
+    runtime.configure(args.matmul_precision, compilation_cache=False,
+                      triton_gemm=overrides.get("triton_gemm", True) if ours else True)
     import jax
 
     length = SMOKE["episode_length"] if args.smoke else 500
     episodes = SMOKE["eval_episodes"] if args.smoke else EVAL_EPISODES
     scorer = Scorer(args.budget_s, args.eval_interval_s, length, episodes)
     clock = CompileClock()
-    overrides = json.loads(args.overrides)
-    if args.worker in ("snn", "mlp"):
+    if ours:
         extra = run_ours(args.worker, scorer, overrides, args.smoke)
     elif args.worker == "brax_ppo":
         extra = run_brax_ppo(scorer, overrides, args.smoke)
@@ -341,6 +348,31 @@ def summarise(curve: list[dict]) -> dict[str, Any]:
 
 
 # -- the driver ------------------------------------------------------------------------------
+def ours_overrides(options: str) -> dict[str, Any]:
+    """The TrainConfig fields that the ``train.py`` options in ``options`` set, e.g. ``"--n-step 3"``."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    import train
+
+    parser = train.build_parser()
+    parser.exit_on_error = False
+    try:
+        args, rest = parser.parse_known_args(shlex.split(options))
+    except (argparse.ArgumentError, ValueError) as err:
+        raise PeersError(f"--ours-options: {err}") from None
+    if rest:
+        raise PeersError(f"--ours-options: not train.py options: {' '.join(rest)}")
+    fields = {f.name for f in dataclasses.fields(train.TrainConfig)}
+    overrides = {k: v for k, v in vars(args).items() if k in fields and v is not None}
+    if "actor" in overrides:
+        raise PeersError("--ours-options: the actor is the contender's (snn or mlp), not an option")
+    try:
+        train.TrainConfig(**overrides)
+    except ValueError as err:
+        raise PeersError(f"--ours-options: {err}") from None
+    return overrides
+
+
 def _run_contender(name: str, overrides: dict, budget_s: float, args, out_dir: Path, tag: str) -> dict[str, Any]:
     result = out_dir / f"{tag}.json"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, "--overrides", json.dumps(overrides),
@@ -379,11 +411,12 @@ def drive(args) -> int:
     out_dir = Path(args.json).resolve().with_suffix("")
     out_dir.mkdir(parents=True, exist_ok=True)
     data: dict[str, Any] = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.node(),
-                            "command": "python benchmarks/peers.py " + " ".join(sys.argv[1:]), "budget_s": budget,
+                            "command": shlex.join(["python", "benchmarks/peers.py", *sys.argv[1:]]), "budget_s": budget,
                             "sweep_budget_s": sweep_budget if args.sweep else None, "smoke": args.smoke,
                             "runs": [], "sweeps": {}}
+    ours = ours_overrides(args.ours_options) if args.ours_options else {}
     for name in contenders:
-        overrides: dict = {}
+        overrides: dict = dict(ours) if name in ("snn", "mlp") else {}
         if args.sweep and name in BRAX:
             members = SWEEP[name][: 2 if args.smoke else None]
             trials = [_run_contender(name, m, sweep_budget, args, out_dir, f"{name}_sweep{i}") for i, m in enumerate(members)]
@@ -500,6 +533,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--sweep", action="store_true", help="sweep the Brax contenders' sensitive settings first")
     parser.add_argument("--sweep-budget-s", type=float, default=180.0, help="wall-clock per sweep member (default 180)")
     parser.add_argument("--eval-interval-s", type=float, default=None, help="wall-clock grid of the scoring (default 15; smoke 5)")
+    parser.add_argument("--ours-options", default="", metavar='"OPTIONS"',
+                        help="train.py options for our contenders instead of the defaults, e.g. \"--num-envs 1024 "
+                             "--n-step 3\" (their stopping options play no part: the scoring decides)")
     parser.add_argument("--matmul-precision", default="highest", choices=("highest", "high", "default"))
     parser.add_argument("--json", type=str, help="where the results go (per-run files beside it, in a folder of its name)")
     parser.add_argument("--markdown", type=str, help="also write the table here")

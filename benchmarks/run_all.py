@@ -236,7 +236,9 @@ def run_scan(args, out: Path) -> None:
 
 def run_peers(args, out: Path) -> None:
     _run(_py("benchmarks/peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
-             *(["--sweep"] if args.peers_sweep else []), "--json", out / "peers.json", "--plot", out / "peers.png"),
+             *(["--sweep"] if args.peers_sweep else []),
+             *([f"--ours-options={args.peers_ours_options}"] if args.peers_ours_options else []),
+             "--json", out / "peers.json", "--plot", out / "peers.png"),
          out, "peers")
 
 
@@ -871,6 +873,8 @@ def _parser() -> argparse.ArgumentParser:
                              "keeps a table of its own")
     parser.add_argument("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     parser.add_argument("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
+    parser.add_argument("--peers-ours-options", default="", metavar='"OPTIONS"',
+                        help="peers stage: train.py options for our contenders instead of the defaults")
     parser.add_argument("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     parser.add_argument("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     parser.add_argument("--broad-dir", default=None,

@@ -72,3 +72,23 @@ def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
         assert all(0 <= p["held"] <= p["reached"] <= 1 for p in run["curve"])  # held implies reached
         assert run["curve"][-1]["env_steps"] > 0 and run["compile_s"] > 0 and run["card"]
     assert "Brax SAC" in (tmp_path / "peers.md").read_text() and (tmp_path / "peers.png").is_file()
+
+
+def test_our_contenders_take_train_options_and_brax_keeps_its_own(peers, monkeypatch, tmp_path):
+    assert peers.ours_overrides("--num-envs 1024 --n-step 3 --triton-gemm false") == {
+        "num_envs": 1024, "n_step": 3, "triton_gemm": False}
+    for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "invalid int"),
+                      ("--actor mlp", "the actor is the contender's"), ("--num-envs 0", "num_envs")):
+        with pytest.raises(peers.PeersError, match=says):
+            peers.ours_overrides(bad)
+    seen = {}
+
+    def fake_contender(name, overrides, budget_s, *rest):  # records what each contender would have run with
+        seen[name] = overrides
+        return {"name": name, "overrides": overrides, "budget_s": budget_s, "error": "not run here", "curve": []}
+
+    monkeypatch.setattr(peers, "_run_contender", fake_contender)
+    args = peers.build_parser().parse_args(["--contenders", "snn", "mlp", "brax_ppo", "--ours-options", "--n-step 3",
+                                            "--json", str(tmp_path / "p.json"), "--budget-s", "1"])
+    peers.drive(args)
+    assert seen == {"snn": {"n_step": 3}, "mlp": {"n_step": 3}, "brax_ppo": {}}
