@@ -80,8 +80,13 @@ def check_run_dir(run_dir: Path, *, fresh: bool, overwrite: bool) -> str | None:
     return f"run directory: {problem}" if problem else None
 
 
+def option_overrides(args: argparse.Namespace) -> dict:
+    """The TrainConfig fields that the parsed options set (the ones given on the command line)."""
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if getattr(args, f.name) is not None}
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
-    overrides = {f.name: getattr(args, f.name) for f in dataclasses.fields(TrainConfig) if getattr(args, f.name) is not None}
+    overrides = option_overrides(args)
     if args.resume is not None:
         from snntd3_jax.checkpoint import read_config
 

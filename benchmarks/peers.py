@@ -53,7 +53,6 @@ are those of training between the first and the last scoring point, scoring time
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -362,8 +361,7 @@ def ours_overrides(options: str) -> dict[str, Any]:
         raise PeersError(f"--ours-options: {err}") from None
     if rest:
         raise PeersError(f"--ours-options: not train.py options: {' '.join(rest)}")
-    fields = {f.name for f in dataclasses.fields(train.TrainConfig)}
-    overrides = {k: v for k, v in vars(args).items() if k in fields and v is not None}
+    overrides = train.option_overrides(args)
     if "actor" in overrides:
         raise PeersError("--ours-options: the actor is the contender's (snn or mlp), not an option")
     try:
