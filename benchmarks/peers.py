@@ -65,8 +65,9 @@ from pathlib import Path
 from typing import Any, Callable
 
 ROOT = Path(__file__).resolve().parent.parent
-CONTENDERS = ("snn", "mlp", "brax_ppo", "brax_sac")
+OURS = ("snn", "mlp")
 BRAX = ("brax_ppo", "brax_sac")
+CONTENDERS = OURS + BRAX
 LABELS = {"snn": "snntd3_jax SAN (TD3)", "mlp": "snntd3_jax MLP (TD3)", "brax_ppo": "Brax PPO", "brax_sac": "Brax SAC"}
 EVAL_SEED = 7_770_001  # the 1,000 targets: no training seed or other benchmark uses this key
 EVAL_EPISODES = 1000
@@ -297,7 +298,7 @@ def worker(args) -> int:
     from snntd3_jax import runtime
 
     overrides = json.loads(args.overrides)
-    ours = args.worker in ("snn", "mlp")  # a recipe may turn XLA's Triton GEMMs off, before JAX starts
+    ours = args.worker in OURS  # a recipe may turn XLA's Triton GEMMs off, before JAX starts
     runtime.configure(args.matmul_precision, compilation_cache=False,
                       triton_gemm=overrides.get("triton_gemm", True) if ours else True)
     import jax
@@ -414,7 +415,7 @@ def drive(args) -> int:
                             "runs": [], "sweeps": {}}
     ours = ours_overrides(args.ours_options) if args.ours_options else {}
     for name in contenders:
-        overrides: dict = dict(ours) if name in ("snn", "mlp") else {}
+        overrides: dict = dict(ours) if name in OURS else {}
         if args.sweep and name in BRAX:
             members = SWEEP[name][: 2 if args.smoke else None]
             trials = [_run_contender(name, m, sweep_budget, args, out_dir, f"{name}_sweep{i}") for i, m in enumerate(members)]
@@ -474,7 +475,7 @@ def _steps(steps) -> str:
 
 def _overrides(run: dict) -> str:
     changed = ", ".join(f"{k}={v}" for k, v in (run.get("overrides") or {}).items())
-    return changed or ("defaults" if run["name"] in ("snn", "mlp") else "published")
+    return changed or ("defaults" if run["name"] in OURS else "published")
 
 
 def render_markdown(data) -> str:
