@@ -1,0 +1,66 @@
+"""Writes tests/data/reference_run.npz: a tiny CPU training run's final state and metrics.
+
+The redesign of the run driver (issue: one driver, a config by layer) must leave a default
+run bit for bit as it was; this file holds what the code before it produced, and
+tests/test_reference_run.py trains the same config again and compares. Run it again only
+when a change of behaviour is meant, and say so in the commit:
+
+    XLA_FLAGS="--xla_cpu_multi_thread_eigen=true --xla_backend_optimization_level=0" \
+        python tests/data/make_reference_run.py
+"""
+
+from __future__ import annotations
+
+import csv
+import sys
+import tempfile
+from pathlib import Path
+
+import jax
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+# the log's columns that do not depend on the wall clock
+METRIC_COLUMNS = ("chunk", "env_steps", "critic_loss", "actor_loss", "q_mean", "episodes", "episode_return",
+                  "reached_rate", "held_rate", "final_distance_mm", "eval_reached_rate", "eval_held_rate",
+                  "eval_final_distance_mm")
+TINY = dict(num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=2, buffer_size=256,
+            warmup_steps=16, iters_per_chunk=4, total_steps=16 + 4 * 4 * 3, eval_every=2, eval_episodes=4,
+            checkpoint_every=1, episode_length=20)
+
+
+def metrics_of(run_dir: Path) -> dict[str, np.ndarray]:
+    with open(run_dir / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    return {f"log/{c}": np.array([float(r[c]) if r[c] != "" else np.nan for r in rows]) for c in METRIC_COLUMNS}
+
+
+def state_of(state) -> dict[str, np.ndarray]:
+    flat = jax.tree_util.tree_flatten_with_path(state)[0]
+    return {f"state/{jax.tree_util.keystr(path)}": np.asarray(leaf) for path, leaf in flat}
+
+
+def main() -> None:
+    jax.config.update("jax_default_matmul_precision", "highest")
+    from snntd3_jax.checkpoint import RunCheckpoints
+    from snntd3_jax.config import TrainConfig
+    from snntd3_jax.loop import run_training
+    from snntd3_jax.trainer import make_train
+
+    config = TrainConfig(**TINY)
+    with tempfile.TemporaryDirectory() as tmp:
+        run_dir = Path(tmp) / "run"
+        run_training(config, run_dir, echo=lambda s: None)
+        trainer = make_train(config)
+        template = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), config.hyperparams())
+        template = jax.tree.map(lambda s: np.zeros(s.shape, s.dtype), template)
+        checkpoints = RunCheckpoints(run_dir, read_only=True)
+        state, _ = checkpoints.restore(template)
+        checkpoints.close()
+        arrays = {**state_of(state), **metrics_of(run_dir)}
+    np.savez_compressed(HERE / "reference_run.npz", **arrays)
+    print(f"wrote {len(arrays)} arrays to {HERE / 'reference_run.npz'}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
