@@ -85,7 +85,7 @@ def _check_imu_options(args) -> str | None:
 def _check_outputs(args) -> str | None:
     """The problem with an output path (--json, --plot, --video), one line, or None; checked
     before anything is evaluated, so that no result is lost to a path that cannot be written."""
-    from snntd3_jax.paths import file_problem
+    from snntd3_jax.cli.paths import file_problem
 
     for option, path in (("--json", args.json), ("--plot", args.plot), ("--video", args.video)):
         if path is not None and (problem := file_problem(path)):
@@ -104,9 +104,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1:
         print("evaluate.py: error: --episodes must be >= 1", file=sys.stderr)
         return 2
-    from snntd3_jax import runtime
-    from snntd3_jax.checkpoint import CheckpointError
-    from snntd3_jax.policy import load_policy
+    from snntd3_jax.training import runtime
+    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.policy.loader import load_policy
 
     runtime.configure("highest", compilation_cache=True)
     try:
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"evaluate.py: error: {err}", file=sys.stderr)
         return 2
     if args.imu is not None:
-        from snntd3_jax.imu_eval import run_imu_evaluation
+        from snntd3_jax.policy.follow import run_imu_evaluation
 
         return run_imu_evaluation(policy, args)
     results = evaluate_random_targets(policy, args)
@@ -130,8 +130,8 @@ def evaluate_random_targets(policy, args) -> dict:
     import numpy as np
 
     from envs import Reacher3D, Reacher3DEnv
-    from snntd3_jax.energy import energy_report
-    from snntd3_jax.evaluation import evaluate_classic, evaluate_mjx, time_policy, visited_observations
+    from snntd3_jax.policy.energy import energy_report
+    from snntd3_jax.policy.evaluation import evaluate_classic, evaluate_mjx, time_policy, visited_observations
 
     radius = args.success_radius or policy.config.success_radius
     env = Reacher3D(episode_length=policy.config.episode_length, success_radius=radius, start_poses=args.start_poses)

@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="replace the earlier run in --out (its checkpoints, logs and policies); "
                              "without it a run directory that holds a run is refused")
     parser.add_argument("--sweep", type=str, default=None, metavar='"KEY=V1,V2 ..."',
-                        help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.sweep)")
+                        help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.training.sweep)")
     parser.add_argument("--devices", type=int, default=None, metavar="N",
                         help="devices to spread the envs and each replayed batch over (default: all local devices; "
                              "--num-envs and --batch-size are totals); several hosts: see docs/multi_gpu.md")
@@ -69,8 +69,8 @@ def check_run_dir(run_dir: Path, *, fresh: bool, overwrite: bool) -> str | None:
     """Why ``run_dir`` cannot take this run (one line), or None. A fresh run refuses a directory
     that holds an earlier run unless ``overwrite``; the directory is created here, so a path that
     cannot be one fails before anything compiles."""
-    from snntd3_jax.loop import earlier_run
-    from snntd3_jax.paths import folder_problem
+    from snntd3_jax.training.driver import earlier_run
+    from snntd3_jax.cli.paths import folder_problem
 
     found = earlier_run(run_dir) if fresh and run_dir.is_dir() else []
     if found and not overwrite:
@@ -88,7 +88,7 @@ def option_overrides(args: argparse.Namespace) -> dict:
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     overrides = option_overrides(args)
     if args.resume is not None:
-        from snntd3_jax.checkpoint import read_config
+        from snntd3_jax.training.checkpoints import read_config
 
         base = read_config(args.resume / "config.json")
         return dataclasses.replace(base, **overrides)
@@ -97,7 +97,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from snntd3_jax.checkpoint import CheckpointError
+    from snntd3_jax.training.checkpoints import CheckpointError
 
     try:
         config = config_from_args(args)
@@ -105,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
 
-    from snntd3_jax import runtime, sharding
+    from snntd3_jax.training import runtime, sharding
 
     sharding.initialize_distributed()  # a no-op unless a multi-host launch is detected
     try:
@@ -114,10 +114,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"train.py: error: {err}", file=sys.stderr)
         return 2
-    from snntd3_jax.loop import TrainingDiverged, run_training
+    from snntd3_jax.training.driver import TrainingDiverged, run_training
 
     if args.sweep is not None:
-        from snntd3_jax.sweep import SweepError, run_sweep
+        from snntd3_jax.training.sweep import SweepError, run_sweep
 
         out = args.out or Path("runs") / f"sweep_{config.actor}"
         problem = check_run_dir(out, fresh=False, overwrite=False)
@@ -140,12 +140,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"train.py: error: {problem}", file=sys.stderr)
             return 2
         if args.overwrite and args.resume is None:
-            from snntd3_jax.loop import clear_run
+            from snntd3_jax.training.driver import clear_run
 
             clear_run(run_dir)
     executables = None
     if args.executable_cache:
-        from snntd3_jax.exec_cache import ExecutableCache
+        from snntd3_jax.training.exec_cache import ExecutableCache
 
         try:
             executables = ExecutableCache()

@@ -9,7 +9,7 @@ runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache dir
 only: its row says so. With ``--warm`` the same process is started a second time on the
 cache the first one filled (what a user sees on the second ``train.py`` of the same config).
 
-Each program of ``snntd3_jax.loop.training_programs`` (what ``train.py`` compiles) is timed
+Each program of ``snntd3_jax.training.driver.training_programs`` (what ``train.py`` compiles) is timed
 in three stages, one after another: tracing (Python: ``jax.jit(f).trace``), lowering to
 StableHLO (``.lower()``) and XLA's compilation (``.compile()``; on a warm start, a cache
 read). ``train.py`` compiles the three programs concurrently, so its compile time is below
@@ -87,10 +87,10 @@ def worker(args: argparse.Namespace) -> dict:
     import jax
     import numpy as np
 
-    from snntd3_jax import runtime
+    from snntd3_jax.training import runtime
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.loop import training_programs
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.driver import training_programs
+    from snntd3_jax.training.trainer import make_train
 
     runtime.configure("highest", compilation_cache=args.cache_dir)
     config = TrainConfig(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})

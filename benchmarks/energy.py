@@ -8,7 +8,7 @@ Observations come from the random-target evaluation on MJX: ``--envs`` episodes 
 random start and target each, from ``--seed``, the evaluation seed of evaluate.py) run under
 the deterministic policy for ``--steps`` steps; each episode contributes the observation at
 one step drawn uniformly from those steps, so the 1,000 observations (by default) cover the
-reaching motion and not only the start at rest. The proxy (snntd3_jax/energy.py) prices
+reaching motion and not only the start at rest. The proxy (snntd3_jax/policy/energy.py) prices
 accumulates at 0.9 pJ and multiply-accumulates at 4.6 pJ (Horowitz, ISSCC 2014, 45 nm); the
 MLP column is the dense MAC count of the MLP actor of the same size, which needs no weights.
 """
@@ -29,7 +29,7 @@ DEFAULT_CHECKPOINT = Path("checkpoints/reacher3d_snn")
 def collect_observations(policy, envs: int, steps: int, seed: int):
     """(envs, 18) float32 observations of the random-target evaluation (see visited_observations)."""
     from envs import Reacher3D
-    from snntd3_jax.evaluation import visited_observations
+    from snntd3_jax.policy.evaluation import visited_observations
 
     env = Reacher3D(episode_length=max(policy.config.episode_length, steps))
     return visited_observations(env, policy.apply, envs, steps, seed)
@@ -75,10 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.envs < 1 or args.steps < 1:
         print("energy.py: error: --envs and --steps must be >= 1", file=sys.stderr)
         return 2
-    from snntd3_jax import runtime
-    from snntd3_jax.checkpoint import CheckpointError
-    from snntd3_jax.energy import AC_PJ, MAC_PJ, energy_report
-    from snntd3_jax.policy import load_policy
+    from snntd3_jax.training import runtime
+    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.policy.energy import AC_PJ, MAC_PJ, energy_report
+    from snntd3_jax.policy.loader import load_policy
 
     runtime.configure("highest", compilation_cache=True)
     try:

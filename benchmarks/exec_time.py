@@ -21,8 +21,8 @@ import numpy as np
 
 import envs
 from _tables import fixed, markdown_table, sci, show_and_save
-from snntd3_jax.evaluation import time_policy, visited_observations
-from snntd3_jax.policy import load_policy
+from snntd3_jax.policy.evaluation import time_policy, visited_observations
+from snntd3_jax.policy.loader import load_policy
 
 
 def cpu_name() -> str:

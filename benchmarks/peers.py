@@ -4,7 +4,7 @@
 Each contender trains in its own process, one after the other, until its policy reaches 0.95
 reached **and** 0.95 held on the same 1,000 fresh targets, or until a wall-clock budget runs
 out (compile included). Every contender is scored by the same code on the same targets:
-``snntd3_jax.evaluation.evaluate_mjx`` on ``Reacher3D()`` from one fixed key (``EVAL_SEED``,
+``snntd3_jax.policy.evaluation.evaluate_mjx`` on ``Reacher3D()`` from one fixed key (``EVAL_SEED``,
 which no training seed uses), with the deterministic policy, on a common grid of wall-clock
 points (every ``--eval-interval-s``, at the first chance after each grid point: after a chunk
 for ours, after a Brax training epoch for Brax). Scoring time counts against the budget of
@@ -24,7 +24,7 @@ Contenders:
 
 * ``snn`` and ``mlp``: ``TrainConfig()`` defaults with that actor, or the ``train.py`` options
   of ``--ours-options`` (a recipe other than the defaults, shown in the table); the same programs
-  ``train.py`` compiles (``snntd3_jax.loop.training_programs``), run chunk by chunk here
+  ``train.py`` compiles (``snntd3_jax.training.driver.training_programs``), run chunk by chunk here
   instead of through ``run_training`` because that loop's budget leaves out compile and
   evaluation, scores on a new key at each evaluation and writes checkpoints inside the run.
 * ``brax_ppo`` and ``brax_sac``: brax 0.14.2 through ``envs.brax`` with MuJoCo Playground's
@@ -178,8 +178,8 @@ def run_ours(actor: str, scorer: Scorer, overrides: dict, smoke: bool) -> dict[s
     import jax
 
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.loop import _compile_all, training_programs
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.driver import _compile_all, training_programs
+    from snntd3_jax.training.trainer import make_train
 
     sizes = dict(OURS_SMOKE, episode_length=scorer.episode_length) if smoke else {}
     # the scoring sets the targets and the stop: a recipe's sizes apply, its eval and stop settings do not
@@ -204,7 +204,7 @@ def _brax_scoring(scorer: Scorer):
     """``score(make_policy, params)``: the deterministic Brax policy on the fixed targets (jitted once)."""
     import jax
 
-    from snntd3_jax.evaluation import evaluate_mjx
+    from snntd3_jax.policy.evaluation import evaluate_mjx
 
     env, key, cache = scorer.env(), scorer.key(), {}
 
@@ -295,7 +295,7 @@ def run_brax_sac(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]
 
 def worker(args) -> int:
     """One contender in this process; writes its result JSON to ``args.result``."""
-    from snntd3_jax import runtime
+    from snntd3_jax.training import runtime
 
     overrides = json.loads(args.overrides)
     ours = args.worker in OURS  # a recipe may turn XLA's Triton GEMMs off, before JAX starts

@@ -108,9 +108,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from envs import task
     from envs.classic import Reacher3DEnv
-    from snntd3_jax.checkpoint import CheckpointError
+    from snntd3_jax.training.checkpoints import CheckpointError
     from snntd3_jax.imu.mapping import DEFAULT_RADIUS
-    from snntd3_jax.policy import load_policy
+    from snntd3_jax.policy.loader import load_policy
 
     radius = DEFAULT_RADIUS if args.radius is None else args.radius
     if not task.TARGET_R_MIN <= radius <= task.REACH:

@@ -31,10 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from _tables import fixed, markdown_table, show_and_save, si3
-from snntd3_jax import runtime
+from snntd3_jax.training import runtime
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.sweep import stack_hyperparams
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.sweep import stack_hyperparams
+from snntd3_jax.training.trainer import make_train
 
 
 def compile_members(base: TrainConfig, members: int):

@@ -2,7 +2,7 @@
 """Sim-to-sim on identical episodes: a trained policy on MJX and on classic MuJoCo.
 
 Each episode's start pose and target are drawn once from ``--seed``; both backends run it
-under the same deterministic policy (see ``snntd3_jax.sim2sim``). Prints the reached and held
+under the same deterministic policy (see ``snntd3_jax.policy.sim2sim``). Prints the reached and held
 rates on each backend, their per-episode agreement, and how far the observations drift apart;
 ``--json`` keeps those figures and each episode's reached / held flags (no observations).
 
@@ -38,10 +38,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import jax
 
-    from snntd3_jax import runtime
-    from snntd3_jax.checkpoint import CheckpointError
-    from snntd3_jax.policy import load_policy
-    from snntd3_jax.sim2sim import run_policy_sim2sim
+    from snntd3_jax.training import runtime
+    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.policy.loader import load_policy
+    from snntd3_jax.policy.sim2sim import run_policy_sim2sim
 
     runtime.configure("highest", compilation_cache=True)
     try:

@@ -23,9 +23,9 @@ import jax
 import numpy as np
 
 from _tables import fixed, markdown_table, show_and_save, si3
-from snntd3_jax import runtime
+from snntd3_jax.training import runtime
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.trainer import make_train
 
 
 def _compile(trainer, hp, key):

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.trainer import make_train
 
 
 def _cost(fn, *args) -> tuple[float, float]:

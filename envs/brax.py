@@ -37,7 +37,7 @@ trace time. The reason, and what this module chose:
 ``mjx.Data``). ``state.metrics`` carries, per step, values whose sum over an episode is the
 episode's figure, since that is how Brax's ``EvalWrapper`` and ``EpisodeWrapper`` aggregate
 metrics: ``reached`` and ``held`` (1 at the last step of an episode that reached, or held,
-the target within the success radius; the rates of ``snntd3_jax.evaluation``),
+the target within the success radius; the rates of ``snntd3_jax.policy.evaluation``),
 ``final_distance`` (the fingertip-to-target distance in metres at the last step) and
 ``distance_per_step`` (the distance at every step; Brax divides ``*_per_step`` metrics by the
 episode length, giving the mean distance over the episode). Brax's evaluator reports them as

@@ -22,9 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 from conftest import tiny_config  # also sets the float32 matmul precision
 
-from snntd3_jax import sharding
-from snntd3_jax.sweep import stack_hyperparams
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training import sharding
+from snntd3_jax.training.sweep import stack_hyperparams
+from snntd3_jax.training.trainer import make_train
 
 CHUNKS = 2
 DEVICES = 4
@@ -74,7 +74,7 @@ def main() -> None:
     }
     fresh = jax.jit(trainer.init)(key, hp)
     # What train.py --devices runs: as "replicated", plus each replayed batch split over the
-    # devices (data-parallel updates, gradients all-reduced), see snntd3_jax.loop.
+    # devices (data-parallel updates, gradients all-reduced), see snntd3_jax.training.driver.
     parallel_trainer = make_train(config)
     parallel_trainer.td3.batch_sharding = sharding.batch_sharding(mesh)
 

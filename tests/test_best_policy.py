@@ -7,8 +7,8 @@ import jax
 import numpy as np
 
 from conftest import tiny_config
-from snntd3_jax.loop import _better, run_training
-from snntd3_jax.policy import load_policy
+from snntd3_jax.training.driver import _better, run_training
+from snntd3_jax.policy.loader import load_policy
 
 
 def record(chunk, reached, held):

@@ -9,7 +9,7 @@ import pytest
 
 from envs import Reacher3D
 from envs.brax import METRICS, BraxReacher3D, _device_put_replicated, wrap_for_training
-from snntd3_jax.evaluation import evaluate_mjx
+from snntd3_jax.policy.evaluation import evaluate_mjx
 
 from brax.envs.wrappers import training as brax_wrappers  # noqa: E402  (after envs.brax's shim)
 from brax.training import acting
@@ -73,7 +73,7 @@ def test_brax_default_wrapping_is_refused():
 
 
 def test_brax_evaluator_reports_our_rates():
-    """Brax's Evaluator on the adapter gives the rates and distances of snntd3_jax.evaluation."""
+    """Brax's Evaluator on the adapter gives the rates and distances of snntd3_jax.policy.evaluation."""
     length, n, radius = 60, 16, 0.2
     env = BraxReacher3D(episode_length=length, success_radius=radius)
     gain = jnp.array([[0.0, 0.0, 0.0]] * 12 + [[2.0, 0.3, 0.1], [0.2, 2.0, 0.1], [0.1, 0.3, 2.0]] + [[0.0] * 3] * 3)

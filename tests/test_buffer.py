@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from snntd3_jax.buffer import Transition, buffer_add, buffer_init, buffer_sample
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init, buffer_sample
 
 
 def batch(start, n=4):

@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 from conftest import tiny_config
-from snntd3_jax.checkpoint import RunCheckpoints
-from snntd3_jax.loop import TrainingDiverged, run_training
-from snntd3_jax.policy import load_policy
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.checkpoints import RunCheckpoints
+from snntd3_jax.training.driver import TrainingDiverged, run_training
+from snntd3_jax.policy.loader import load_policy
+from snntd3_jax.training.trainer import make_train
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_ARGS = [
@@ -121,7 +121,7 @@ def test_output_paths_that_cannot_be_written_fail_before_the_work(tmp_path, caps
     release = str(ROOT / "checkpoints" / "reacher3d_snn")
     results = [main_in_process(capsys, "evaluate.py", "--checkpoint", release, "--json", tmp_path),
                main_in_process(capsys, "evaluate.py", "--checkpoint", release, "--imu", "synthetic", "--plot", a_file / "p.png")]
-    export = run_cli("-m", "snntd3_jax.export", "--checkpoint", release, "--nir", str(tmp_path))
+    export = run_cli("-m", "snntd3_jax.policy.nir", "--checkpoint", release, "--nir", str(tmp_path))
     results.append((export.returncode, export.stdout, export.stderr))
     for code, out, err in results:
         assert code == 2 and err.count("\n") == 1, err
@@ -130,7 +130,7 @@ def test_output_paths_that_cannot_be_written_fail_before_the_work(tmp_path, caps
 
 
 def test_clear_run_removes_only_the_runs_outputs(tmp_path):
-    from snntd3_jax.loop import RUN_OUTPUTS, clear_run, earlier_run
+    from snntd3_jax.training.driver import RUN_OUTPUTS, clear_run, earlier_run
 
     for name in RUN_OUTPUTS:
         (tmp_path / name).mkdir() if "." not in name else (tmp_path / name).write_text("old")

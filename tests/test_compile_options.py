@@ -7,11 +7,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from snntd3_jax.buffer import Transition, buffer_add, buffer_init
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.networks import SpikingActor, TwinCritic, make_actor
-from snntd3_jax.spiking import NeuronParams
-from snntd3_jax.td3 import TD3
+from snntd3_jax.learner.networks import SpikingActor, TwinCritic, make_actor
+from snntd3_jax.learner.spiking import NeuronParams
+from snntd3_jax.learner.td3 import TD3
 
 NEURON = NeuronParams(jnp.float32(1.0), jnp.float32(100.0), jnp.float32(1.0))
 
@@ -79,7 +79,7 @@ def test_shared_env_step_gives_the_same_chunk():
     sys.path.insert(0, str(Path(__file__).parent))
     from conftest import tiny_config
 
-    from snntd3_jax.trainer import SharedStepEnv, make_train
+    from snntd3_jax.training.trainer import SharedStepEnv, make_train
 
     results = []
     for shared in (False, True):
@@ -105,7 +105,7 @@ def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch
     import subprocess
     import sys
 
-    from snntd3_jax import runtime
+    from snntd3_jax.training import runtime
 
     code = ("import os, jax; from snntd3_jax import runtime; runtime.configure(triton_gemm=False, compilation_cache=False); "
             "jax.devices(); print(os.environ['XLA_FLAGS'])")

@@ -12,12 +12,12 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import tiny_config  # noqa: E402
 
-from snntd3_jax import distributional  # noqa: E402
-from snntd3_jax.buffer import Transition, buffer_add, buffer_init  # noqa: E402
+from snntd3_jax.learner import distributional  # noqa: E402
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init  # noqa: E402
 from snntd3_jax.config import TrainConfig  # noqa: E402
-from snntd3_jax.networks import TwinCritic, make_actor  # noqa: E402
-from snntd3_jax.td3 import TD3, neuron_params  # noqa: E402
-from snntd3_jax.trainer import make_train  # noqa: E402
+from snntd3_jax.learner.networks import TwinCritic, make_actor  # noqa: E402
+from snntd3_jax.learner.td3 import TD3, neuron_params  # noqa: E402
+from snntd3_jax.training.trainer import make_train  # noqa: E402
 
 
 def c51_loop(probs, reward, discount, values):

@@ -96,7 +96,7 @@ def test_envs_start_elbow_up_on_their_own_targets():
 
 
 def test_config_takes_elbow_up_and_evaluation_keeps_the_tasks():
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.trainer import make_train
 
     trainer = make_train(tiny_config(start_poses="elbow_up"))
     assert trainer.env.start_poses == "elbow_up" and trainer.eval_env.start_poses == "task"

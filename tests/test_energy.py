@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.energy import AC_PJ, MAC_PJ, activity_energy, energy_report, mlp_macs
-from snntd3_jax.policy import Policy
+from snntd3_jax.policy.energy import AC_PJ, MAC_PJ, activity_energy, energy_report, mlp_macs
+from snntd3_jax.policy.loader import Policy
 
 
 def hand_policy(actor="snn"):

@@ -15,8 +15,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import tiny_config  # noqa: E402
 
-from snntd3_jax import exec_cache  # noqa: E402
-from snntd3_jax.exec_cache import ExecutableCache, fingerprint  # noqa: E402
+from snntd3_jax.training import exec_cache  # noqa: E402
+from snntd3_jax.training.exec_cache import ExecutableCache, fingerprint  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -105,7 +105,7 @@ def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tm
 
 def test_each_cache_folder_has_its_own_executables(tmp_path, monkeypatch):
     """Two empty SNNTD3_CACHE_DIR folders side by side must not share compiled programs."""
-    from snntd3_jax.exec_cache import default_dir
+    from snntd3_jax.training.exec_cache import default_dir
 
     monkeypatch.setenv("SNNTD3_CACHE_DIR", str(tmp_path / "a"))
     first = default_dir()

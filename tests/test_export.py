@@ -10,9 +10,9 @@ import pytest
 nir = pytest.importorskip("nir")
 
 from snntd3_jax.config import TrainConfig  # noqa: E402
-from snntd3_jax.export import ExportError, export_nir, main, san_to_nir  # noqa: E402
-from snntd3_jax.nir_runner import NIRRunnerError, nir_policy, simulate, two_neuron_encode  # noqa: E402
-from snntd3_jax.policy import Policy  # noqa: E402
+from snntd3_jax.policy.nir import ExportError, export_nir, main, san_to_nir  # noqa: E402
+from snntd3_jax.policy.nir_runner import NIRRunnerError, nir_policy, simulate, two_neuron_encode  # noqa: E402
+from snntd3_jax.policy.loader import Policy  # noqa: E402
 
 HIDDEN, T = 64, 5
 
@@ -151,7 +151,7 @@ def test_refuses_what_nir_cannot_express():
 
 
 def test_cli_writes_a_readable_file(tmp_path, capsys):
-    from snntd3_jax.checkpoint import export_policy
+    from snntd3_jax.training.checkpoints import export_policy
 
     policy = make_policy()
     export_policy(tmp_path / "policy", policy.config, policy.params)

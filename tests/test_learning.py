@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.evaluation import evaluate_mjx
-from snntd3_jax.trainer import make_train
+from snntd3_jax.policy.evaluation import evaluate_mjx
+from snntd3_jax.training.trainer import make_train
 
 
 def test_short_run_beats_random_policy_at_a_wide_radius():

@@ -4,8 +4,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax.networks import MLPActor, SpikingActor, TwinCritic, make_actor
-from snntd3_jax.spiking import NeuronParams
+from snntd3_jax.learner.networks import MLPActor, SpikingActor, TwinCritic, make_actor
+from snntd3_jax.learner.spiking import NeuronParams
 
 NEURON = NeuronParams(jnp.float32(1.0), jnp.float32(100.0), jnp.float32(1.0))
 

@@ -1,10 +1,10 @@
-"""snntd3_jax.paths: output paths checked before the work, one line per problem."""
+"""snntd3_jax.cli.paths: output paths checked before the work, one line per problem."""
 
 import os
 
 import pytest
 
-from snntd3_jax.paths import file_problem, folder_problem
+from snntd3_jax.cli.paths import file_problem, folder_problem
 
 
 def test_missing_folders_are_created(tmp_path):

@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from snntd3_jax import normalization
+from snntd3_jax.learner import normalization
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.export import ExportError, check_exportable
-from snntd3_jax.policy import Policy, numpy_forward, template_params
+from snntd3_jax.policy.nir import ExportError, check_exportable
+from snntd3_jax.policy.loader import Policy, numpy_forward, template_params
 
 
 @pytest.mark.parametrize("actor", ["snn", "mlp"])

@@ -11,14 +11,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import tiny_config  # noqa: E402
 
-from snntd3_jax import normalization  # noqa: E402
-from snntd3_jax.buffer import Transition, buffer_add, buffer_init, buffer_sample, buffer_sample_nstep  # noqa: E402
-from snntd3_jax.checkpoint import RunCheckpoints  # noqa: E402
+from snntd3_jax.learner import normalization  # noqa: E402
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init, buffer_sample, buffer_sample_nstep  # noqa: E402
+from snntd3_jax.training.checkpoints import RunCheckpoints  # noqa: E402
 from snntd3_jax.config import TrainConfig  # noqa: E402
-from snntd3_jax.networks import Critic, TwinCritic, make_actor  # noqa: E402
-from snntd3_jax.spiking import NeuronParams  # noqa: E402
-from snntd3_jax.td3 import TD3  # noqa: E402
-from snntd3_jax.trainer import make_train  # noqa: E402
+from snntd3_jax.learner.networks import Critic, TwinCritic, make_actor  # noqa: E402
+from snntd3_jax.learner.spiking import NeuronParams  # noqa: E402
+from snntd3_jax.learner.td3 import TD3  # noqa: E402
+from snntd3_jax.training.trainer import make_train  # noqa: E402
 
 NEURON = NeuronParams(jnp.float32(1.0), jnp.float32(100.0), jnp.float32(1.0))
 

@@ -6,8 +6,8 @@ import time
 import pytest
 
 from conftest import tiny_config
-from snntd3_jax import loop
-from snntd3_jax.loop import _Background, run_training
+from snntd3_jax.training import driver as loop
+from snntd3_jax.training.driver import _Background, run_training
 
 
 def test_a_failed_background_write_raises_on_the_loops_thread():
@@ -64,7 +64,7 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
 def test_checkpoints_follow_the_wall_clock(tmp_path, every_s, saved):
     """With checkpoint_every 0, a checkpoint is due once checkpoint_every_s has passed since the
     last one; the last chunk's is always written."""
-    from snntd3_jax.checkpoint import RunCheckpoints
+    from snntd3_jax.training.checkpoints import RunCheckpoints
 
     config = tiny_config(checkpoint_every=0, checkpoint_every_s=every_s, total_steps=48)  # 3 chunks
     summary = run_training(config, tmp_path / "run", echo=lambda s: None)

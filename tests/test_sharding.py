@@ -13,7 +13,7 @@ from pathlib import Path
 import jax
 import pytest
 
-from snntd3_jax import sharding
+from snntd3_jax.training import sharding
 
 SCRIPT = Path(__file__).with_name("_sharded_run.py")
 

@@ -1,4 +1,4 @@
-"""Sim-to-sim (snntd3_jax/sim2sim.py): the same episodes on MJX and classic MuJoCo."""
+"""Sim-to-sim (snntd3_jax/policy/sim2sim.py): the same episodes on MJX and classic MuJoCo."""
 
 from pathlib import Path
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from envs import Reacher3DEnv, task
-from snntd3_jax import sim2sim
-from snntd3_jax.policy import load_policy
+from snntd3_jax.policy.loader import sim2sim
+from snntd3_jax.policy.loader import load_policy
 
 RELEASED = Path(__file__).resolve().parents[1] / "checkpoints" / "reacher3d_snn"
 EPISODES, LENGTH = 3, 12

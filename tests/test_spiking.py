@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from snntd3_jax.spiking import NeuronParams, integrate_and_fire, spike, surrogate_derivative, two_neuron_encode
+from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire, spike, surrogate_derivative, two_neuron_encode
 
 
 def neuron(threshold=1.0, beta=100.0, leak=1.0):

@@ -60,7 +60,7 @@ def test_env_resets_from_wide_poses_only_when_asked():
 
 def test_bad_start_poses_are_refused_and_evaluation_keeps_the_tasks():
     from snntd3_jax import config
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.trainer import make_train
 
     assert config.START_POSES == task.START_POSES and config.TARGET_ELEVATIONS == task.TARGET_ELEVATIONS
 

@@ -4,7 +4,7 @@ fresh targets also reaches stop_success."""
 import json
 
 from conftest import tiny_config
-from snntd3_jax.loop import _confirmed_score, run_training
+from snntd3_jax.training.driver import _confirmed_score, run_training
 
 
 def test_the_lower_of_evaluation_and_confirmation_decides():

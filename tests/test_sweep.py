@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from conftest import tiny_config
-from snntd3_jax.loop import EVAL_SEED_OFFSET
-from snntd3_jax.policy import load_policy
-from snntd3_jax.sweep import SweepError, _static_part, members, parse_sweep, run_sweep
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.driver import EVAL_SEED_OFFSET
+from snntd3_jax.policy.loader import load_policy
+from snntd3_jax.training.sweep import SweepError, _static_part, members, parse_sweep, run_sweep
+from snntd3_jax.training.trainer import make_train
 
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
 

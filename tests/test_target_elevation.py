@@ -66,7 +66,7 @@ def test_bad_target_elevation_is_refused_everywhere():
 
 
 def test_trainer_trains_on_angle_targets_and_evaluates_on_the_tasks():
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.trainer import make_train
 
     trainer = make_train(tiny_config(target_elevation="angle"))
     assert trainer.env.target_elevation == "angle"

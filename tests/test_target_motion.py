@@ -142,7 +142,7 @@ def test_bad_target_motion_options():
 
 
 def test_trainer_with_gliding_targets_runs_a_chunk_and_evaluates_on_fixed_ones():
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.trainer import make_train
 
     config = tiny_config(target_motion="glides")
     trainer = make_train(config)

@@ -6,10 +6,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax.buffer import Transition, buffer_add, buffer_init
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.networks import TwinCritic, make_actor
-from snntd3_jax.td3 import TD3
+from snntd3_jax.learner.networks import TwinCritic, make_actor
+from snntd3_jax.learner.td3 import TD3
 
 
 def make_td3(actor="snn", hidden=32, batch_size=64):
@@ -50,7 +50,7 @@ def test_td_target_matches_hand_computation():
 
 
 def td3_neuron(params):
-    from snntd3_jax.td3 import neuron_params
+    from snntd3_jax.learner.td3 import neuron_params
 
     return neuron_params(params)
 

@@ -42,10 +42,10 @@ def state_of(state) -> dict[str, np.ndarray]:
 
 def main() -> None:
     jax.config.update("jax_default_matmul_precision", "highest")
-    from snntd3_jax.checkpoint import RunCheckpoints
+    from snntd3_jax.training.checkpoints import RunCheckpoints
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.loop import run_training
-    from snntd3_jax.trainer import make_train
+    from snntd3_jax.training.driver import run_training
+    from snntd3_jax.training.trainer import make_train
 
     config = TrainConfig(**TINY)
     with tempfile.TemporaryDirectory() as tmp:

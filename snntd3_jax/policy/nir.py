@@ -1,6 +1,6 @@
 """Export the trained spiking actor network (SAN) as a NIR graph.
 
-    python -m snntd3_jax.export --checkpoint checkpoints/reacher3d_snn --nir san.nir
+    python -m snntd3_jax.policy.nir --checkpoint checkpoints/reacher3d_snn --nir san.nir
 
 NIR, the neuromorphic intermediate representation (Pedersen et al., "Neuromorphic
 intermediate representation: a unified instruction set for interoperable brain-inspired
@@ -42,7 +42,7 @@ metadata): the two-neuron encoding ``x = concat(max(obs, 0), max(-obs, 0))`` (NI
 rectifier node), so the graph's input is the 36 encoded values; the input held constant
 (injected as the same current) at each of ``T`` steps of ``dt = 1``, all states starting at
 0; and the readout ``action = tanh(v_integrator / T)`` after the T-th step.
-``snntd3_jax.nir_runner`` does exactly this.
+``snntd3_jax.policy.nir_runner`` does exactly this.
 """
 
 from __future__ import annotations
@@ -149,7 +149,7 @@ def san_to_nir(config: TrainConfig, params):
 
 
 def export_nir(policy, path: str | Path):
-    """Writes ``policy`` (a ``snntd3_jax.policy.Policy`` of the SAN) to the NIR file ``path``; returns the graph."""
+    """Writes ``policy`` (a ``snntd3_jax.policy.loader.Policy`` of the SAN) to the NIR file ``path``; returns the graph."""
     import jax
     import nir
 
@@ -165,20 +165,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, required=True, help="policy directory, run directory or one checkpoint step")
     parser.add_argument("--nir", type=Path, required=True, help="output NIR file (HDF5), e.g. san.nir")
     args = parser.parse_args(argv)
-    from snntd3_jax.checkpoint import CheckpointError
-    from snntd3_jax.paths import file_problem
-    from snntd3_jax.policy import load_policy
+    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.cli.paths import file_problem
+    from snntd3_jax.policy.loader import load_policy
 
     if problem := file_problem(args.nir):
-        print(f"snntd3_jax.export: error: --nir: {problem}", file=sys.stderr)
+        print(f"snntd3_jax.policy.nir: error: --nir: {problem}", file=sys.stderr)
         return 2
     try:
         graph = export_nir(load_policy(args.checkpoint), args.nir)
     except (CheckpointError, ExportError) as err:
-        print(f"snntd3_jax.export: error: {err}", file=sys.stderr)
+        print(f"snntd3_jax.policy.nir: error: {err}", file=sys.stderr)
         return 2
     except ImportError as err:
-        print(f"snntd3_jax.export: error: {err} (pip install nir)", file=sys.stderr)
+        print(f"snntd3_jax.policy.nir: error: {err} (pip install nir)", file=sys.stderr)
         return 2
     meta = graph.metadata
     outputs, hidden = graph.nodes["fc3"].weight.shape

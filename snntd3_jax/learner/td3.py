@@ -9,7 +9,7 @@ Options: n-step returns (``n_step`` > 1: the replayed reward is the discounted s
 n steps of one episode and the bootstrap discount gamma^m, see ``buffer_sample_nstep``);
 observation normalisation (the actor carries the statistics, the critics get the same
 normalised observations); ``delay_loop="scan"`` traces the critic updates of a block once;
-a distributional critic (``values``, the atoms of snntd3_jax.distributional, given when the
+a distributional critic (``values``, the atoms of snntd3_jax.learner.distributional, given when the
 critic returns logits): each critic learns the projected distribution of r + discount Z' by
 cross-entropy, where Z' is the distribution of whichever target critic has the lower mean at
 the smoothed target action (clipped double Q on the means), and the actor ascends the mean of
@@ -24,10 +24,10 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from snntd3_jax import distributional, normalization
-from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_sample, buffer_sample_nstep
+from snntd3_jax.learner import distributional, normalization
+from snntd3_jax.learner.buffer import ReplayBuffer, Transition, buffer_sample, buffer_sample_nstep
 from snntd3_jax.config import HyperParams
-from snntd3_jax.spiking import NeuronParams
+from snntd3_jax.learner.spiking import NeuronParams
 
 
 @struct.dataclass

@@ -17,7 +17,7 @@ rounded to float32, so that the exported SAN's (``dt r = 1`` and, for a leaky SA
 tau = 1``) become exactly 1.0 and the update is the trained network's own float32 arithmetic.
 
 ``nir_policy(graph)`` wraps that with what the graph's metadata (written by
-``snntd3_jax.export``) says lies outside the nodes: the two-neuron encoding before the input
+``snntd3_jax.policy.nir``) says lies outside the nodes: the two-neuron encoding before the input
 node, T steps of dt, and ``tanh(v / T)`` of the integrator after the last step.
 """
 

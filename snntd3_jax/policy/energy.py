@@ -80,13 +80,13 @@ def activity_energy(encoded_inputs, spikes1, spikes2, outputs: int) -> dict:
 
 
 def energy_report(policy, observations: np.ndarray) -> dict:
-    """The energy proxy of ``policy`` (a ``snntd3_jax.policy.Policy``) over observations (N, obs).
+    """The energy proxy of ``policy`` (a ``snntd3_jax.policy.loader.Policy``) over observations (N, obs).
 
     For the SAN: ``activity_energy`` of its spikes on these observations, plus
     ``observations`` (N). For the MLP actor: its dense figures only (macs_per_action,
     acs_per_action = 0, energy_pj_per_action).
     """
-    from snntd3_jax.nir_runner import two_neuron_encode
+    from snntd3_jax.policy.nir_runner import two_neuron_encode
 
     obs = np.asarray(observations, np.float32)
     if obs.ndim == 1:

@@ -1,6 +1,6 @@
 """A cache of compiled training programs in the user's own directory, for warm starts.
 
-JAX's persistent compilation cache (snntd3_jax.runtime) skips XLA's compile on a warm start,
+JAX's persistent compilation cache (snntd3_jax.training.runtime) skips XLA's compile on a warm start,
 but every start still traces and lowers the init, chunk and evaluation programs. This cache
 keeps the compiled executables themselves (``jax.experimental.serialize_executable``), so a
 warm start of the same configuration loads them without tracing or lowering. It is off unless
@@ -43,13 +43,14 @@ from snntd3_jax.config import TrainConfig
 # Fields read only by the host loop, never by a traced program.
 HOST_ONLY_FIELDS = ("seed", "total_steps", "eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
 _TAG_BYTES = 32
-_SOURCES = (Path(__file__).resolve().parent, Path(__file__).resolve().parents[1] / "envs")
+_PACKAGE = Path(__file__).resolve().parents[1]
+_SOURCES = (_PACKAGE, _PACKAGE.parent / "envs")  # this package and the env it traces
 
 
 def default_dir() -> Path:
     """``executables`` inside the persistent XLA cache's folder (``$SNNTD3_CACHE_DIR`` moves both),
     so that a new, empty cache folder means a cold start for both."""
-    from snntd3_jax.runtime import default_cache_dir
+    from snntd3_jax.training.runtime import default_cache_dir
 
     return default_cache_dir() / "executables"
 

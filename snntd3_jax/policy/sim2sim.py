@@ -283,7 +283,7 @@ def run_sim2sim(
 
 
 def run_policy_sim2sim(policy, episodes: int, seed: int, success_radius: float | None = None, chunk: int = 250):
-    """``run_sim2sim`` for a loaded ``snntd3_jax.policy.Policy``, on the episode length it was trained for."""
+    """``run_sim2sim`` for a loaded ``snntd3_jax.policy.loader.Policy``, on the episode length it was trained for."""
 
     def act(obs):
         return policy.module.apply(policy.params, obs, policy.neuron)

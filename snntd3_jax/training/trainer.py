@@ -10,7 +10,7 @@
 - ``train(key, hp) -> (state, ChunkMetrics per chunk)``: the whole run in one function, which
   ``vmap`` turns into a scan over seeds and hyperparameters.
 
-The host loop (``snntd3_jax.loop``) only calls these between chunks to log and checkpoint.
+The host loop (``snntd3_jax.training.driver``) only calls these between chunks to log and checkpoint.
 """
 
 from __future__ import annotations
@@ -20,12 +20,12 @@ import jax.numpy as jnp
 from flax import struct
 
 from envs import EnvState, Reacher3D
-from snntd3_jax import distributional, normalization
-from snntd3_jax.buffer import ReplayBuffer, Transition, buffer_add, buffer_init
+from snntd3_jax.learner import distributional, normalization
+from snntd3_jax.learner.buffer import ReplayBuffer, Transition, buffer_add, buffer_init
 from snntd3_jax.config import HyperParams, TrainConfig
-from snntd3_jax.evaluation import EvalMetrics, evaluate_mjx
-from snntd3_jax.networks import TwinCritic, make_actor
-from snntd3_jax.td3 import TD3, LearnerState, UpdateInfo
+from snntd3_jax.policy.evaluation import EvalMetrics, evaluate_mjx
+from snntd3_jax.learner.networks import TwinCritic, make_actor
+from snntd3_jax.learner.td3 import TD3, LearnerState, UpdateInfo
 
 
 @struct.dataclass

@@ -26,7 +26,7 @@ are all-reduced, i.e. averaged as the gradient of the global batch mean) need on
 inside the update (docs/multi_gpu.md).
 
 A sweep may instead put one member per device (``shard_members``): the vmapped chunk of
-``snntd3_jax.sweep`` with the member axis split over the mesh, no communication at all.
+``snntd3_jax.training.sweep`` with the member axis split over the mesh, no communication at all.
 
 Multi-host: call ``initialize_distributed()`` first thing in every process; the mesh then
 spans ``jax.devices()`` of all processes (docs/multi_gpu.md).

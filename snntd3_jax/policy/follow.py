@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from snntd3_jax.checkpoint import jsonable
-from snntd3_jax.policy import Policy
+from snntd3_jax.training.checkpoints import jsonable
+from snntd3_jax.policy.loader import Policy
 
 
 def csv_options(args):

@@ -26,11 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax import runtime
-from snntd3_jax.checkpoint import export_policy, write_config
+from snntd3_jax.training import runtime
+from snntd3_jax.training.checkpoints import export_policy, write_config
 from snntd3_jax.config import HYPERPARAMETERS, HyperParams, TrainConfig
-from snntd3_jax.loop import EVAL_SEED_OFFSET
-from snntd3_jax.trainer import make_train
+from snntd3_jax.training.driver import EVAL_SEED_OFFSET
+from snntd3_jax.training.trainer import make_train
 
 TRACED_KEYS = frozenset(HYPERPARAMETERS) | {"seed"}
 STATIC_KEYS = frozenset(

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax.checkpoint import (
+from snntd3_jax.training.checkpoints import (
     CheckpointError,
     RunCheckpoints,
     read_config,
@@ -24,9 +24,9 @@ from snntd3_jax.checkpoint import (
     restore_policy_params,
 )
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.networks import make_actor
-from snntd3_jax import normalization
-from snntd3_jax.spiking import NeuronParams
+from snntd3_jax.learner.networks import make_actor
+from snntd3_jax.learner import normalization
+from snntd3_jax.learner.spiking import NeuronParams
 
 
 @dataclasses.dataclass
@@ -61,7 +61,7 @@ class Policy:
 
 
 def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndarray]:
-    """A numpy implementation of the actor; for the SAN the same IF dynamics as ``snntd3_jax.spiking``.
+    """A numpy implementation of the actor; for the SAN the same IF dynamics as ``snntd3_jax.learner.spiking``.
 
     Written for batch-1 latency on a CPU: float32 throughout, the layer-1 current computed
     once (it is the same at every timestep), and the leak multiplication skipped when there

@@ -26,10 +26,10 @@ from typing import Any, Callable, Iterator
 import jax
 import numpy as np
 
-from snntd3_jax import runtime, sharding
-from snntd3_jax.checkpoint import RunCheckpoints, export_policy, jsonable, write_config
+from snntd3_jax.training import runtime, sharding
+from snntd3_jax.training.checkpoints import RunCheckpoints, export_policy, jsonable, write_config
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.trainer import ChunkMetrics, make_train
+from snntd3_jax.training.trainer import ChunkMetrics, make_train
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
 CONFIRM_FOLD = 1  # a confirming evaluation's key: the evaluation's own, folded with this

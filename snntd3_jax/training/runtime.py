@@ -38,7 +38,7 @@ def set_triton_gemm(enabled: bool) -> None:
         return
     if _backend_started():
         raise ValueError(f"triton_gemm=False needs XLA_FLAGS={TRITON_GEMM_OFF} before JAX starts; "
-                         "call snntd3_jax.runtime.configure first or set the variable")
+                         "call snntd3_jax.training.runtime.configure first or set the variable")
     os.environ["XLA_FLAGS"] = " ".join([*flags, TRITON_GEMM_OFF])
 
 

@@ -22,8 +22,8 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from snntd3_jax import normalization
-from snntd3_jax.spiking import NeuronParams, integrate_and_fire, two_neuron_encode
+from snntd3_jax.learner import normalization
+from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire, two_neuron_encode
 
 
 def _normalized_input(module: nn.Module, obs: jax.Array) -> jax.Array:
@@ -86,7 +86,7 @@ class Critic(nn.Module):
 
     Hidden layers of ``widths`` units (empty: two of ``hidden``), each optionally followed
     by layer norm before its ReLU. With ``atoms`` > 0 it returns (..., atoms) logits of a
-    categorical value distribution (snntd3_jax.distributional) instead of the value (...).
+    categorical value distribution (snntd3_jax.learner.distributional) instead of the value (...).
     """
 
     hidden: int = 256
@@ -128,7 +128,7 @@ def make_actor(kind: str, hidden: int = 256, timesteps: int = 5, reset: str = "z
                precision: str | None = None, time_loop: str = "unroll", obs_norm: bool = False) -> nn.Module:
     """The actor named by ``kind``: ``"snn"`` (spiking) or ``"mlp"`` (baseline).
 
-    ``obs_norm`` gives it an ``obs_norm`` variable collection (snntd3_jax.normalization).
+    ``obs_norm`` gives it an ``obs_norm`` variable collection (snntd3_jax.learner.normalization).
     """
     if kind == "snn":
         return SpikingActor(hidden=hidden, timesteps=timesteps, reset=reset, precision=precision,
