@@ -93,7 +93,7 @@ def worker(args: argparse.Namespace) -> dict:
     from snntd3_jax.training.trainer import make_train
 
     runtime.configure("highest", compilation_cache=args.cache_dir)
-    config = TrainConfig(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})
+    config = TrainConfig.of(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})
     trainer = make_train(config)
     hp = config.hyperparams()
     key = jax.random.PRNGKey(0)
@@ -128,7 +128,7 @@ def worker(args: argparse.Namespace) -> dict:
         row["evaluate_run_s"] = time.perf_counter() - start
         fcntl.flock(lock, fcntl.LOCK_UN)
     row["chunk_s"] = float(np.median(times))
-    row["env_steps_per_s"] = config.iters_per_chunk * config.num_envs / row["chunk_s"]
+    row["env_steps_per_s"] = config.program.iters_per_chunk * config.env.num_envs / row["chunk_s"]
     row["finite"] = bool(metrics.finite)
     row["device"] = jax.devices()[0].device_kind
     return row

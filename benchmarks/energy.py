@@ -31,7 +31,7 @@ def collect_observations(policy, envs: int, steps: int, seed: int):
     from envs import Reacher3D
     from snntd3_jax.policy.evaluation import visited_observations
 
-    env = Reacher3D(episode_length=max(policy.config.episode_length, steps))
+    env = Reacher3D(episode_length=max(policy.config.env.episode_length, steps))
     return visited_observations(env, policy.apply, envs, steps, seed)
 
 
@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         print("energy.py: error: --envs and --steps must be >= 1", file=sys.stderr)
         return 2
     from snntd3_jax.training import runtime
-    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.files import CheckpointError
     from snntd3_jax.policy.energy import AC_PJ, MAC_PJ, energy_report
     from snntd3_jax.policy.loader import load_policy
 
@@ -86,8 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     except CheckpointError as err:
         print(f"energy.py: error: {err}", file=sys.stderr)
         return 2
-    if policy.config.actor != "snn":
-        actor = policy.config.actor
+    if policy.config.network.actor != "snn":
+        actor = policy.config.network.actor
         print(f"energy.py: error: {checkpoint} holds the {actor!r} actor; the proxy compares a SAN", file=sys.stderr)
         return 2
     import jax
@@ -96,8 +96,8 @@ def main(argv: list[str] | None = None) -> int:
     observations = collect_observations(policy, args.envs, args.steps, args.seed)
     report = energy_report(policy, observations)
     c = policy.config
-    print(f"checkpoint {checkpoint}: SAN 36 -> IF({c.hidden}) -> IF({c.hidden}) -> 3, T={c.timesteps}, "
-          f"threshold {c.threshold}, leak {c.leak}, reset {c.reset}")
+    print(f"checkpoint {checkpoint}: SAN 36 -> IF({c.network.hidden}) -> IF({c.network.hidden}) -> 3, T={c.network.timesteps}, "
+          f"threshold {c.hyper.threshold}, leak {c.hyper.leak}, reset {c.network.reset}")
     print(f"{report['observations']} observations: MJX random-target episodes (seed {args.seed}), one per episode "
           f"at a uniform random step of the first {args.steps}, deterministic policy; "
           f"{time.perf_counter() - start:.1f} s on {jax.devices()[0].device_kind}")

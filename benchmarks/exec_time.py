@@ -66,7 +66,7 @@ def main() -> None:
     results = {"checkpoint": args.checkpoint, "observations": len(obs), "rows": [
         {**{k: v for k, v in r.items() if k != "times"}, "median_ms": float(np.median(r["times"]) * 1e3),
          "p95_ms": float(np.percentile(r["times"], 95) * 1e3)} for r in rows]}
-    print(f"SAN {policy.config.hidden}x2 IF neurons, T={policy.config.timesteps}, batch 1, {len(obs)} observations")
+    print(f"SAN {policy.config.network.hidden}x2 IF neurons, T={policy.config.network.timesteps}, batch 1, {len(obs)} observations")
     show_and_save(results, render_markdown, args.json)
 
 

@@ -183,10 +183,10 @@ def run_ours(actor: str, scorer: Scorer, overrides: dict, smoke: bool) -> dict[s
 
     sizes = dict(OURS_SMOKE, episode_length=scorer.episode_length) if smoke else {}
     # the scoring sets the targets and the stop: a recipe's sizes apply, its eval and stop settings do not
-    config = TrainConfig(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes, "total_steps": 10**12})
+    config = TrainConfig.of(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes, "total_steps": 10**12})
     trainer = make_train(config)
     hp = config.hyperparams()
-    key = jax.random.PRNGKey(config.seed)
+    key = jax.random.PRNGKey(config.run.seed)
     compiled, compile_wall_s = _compile_all(training_programs(trainer, key, hp))
     state = compiled["init"](key, hp)
     eval_key = scorer.key()
@@ -366,7 +366,7 @@ def ours_overrides(options: str) -> dict[str, Any]:
     if "actor" in overrides:
         raise PeersError("--ours-options: the actor is the contender's (snn or mlp), not an option")
     try:
-        train.TrainConfig(**overrides)
+        train.TrainConfig.of(**overrides)
     except ValueError as err:
         raise PeersError(f"--ours-options: {err}") from None
     return overrides

@@ -108,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from envs import task
     from envs.classic import Reacher3DEnv
-    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.files import CheckpointError
     from snntd3_jax.imu.mapping import DEFAULT_RADIUS
     from snntd3_jax.policy.loader import load_policy
 

@@ -39,10 +39,10 @@ from snntd3_jax.training.trainer import make_train
 
 def compile_members(base: TrainConfig, members: int):
     """The vmapped init and chunk of ``members`` seeds of ``base``; returns (programs, seconds)."""
-    configs = [dataclasses.replace(base, seed=s) for s in range(members)]
+    configs = [base.replace(seed=s) for s in range(members)]
     trainer = make_train(base)
     hp = stack_hyperparams(configs)
-    keys = jnp.stack([jax.random.PRNGKey(c.seed) for c in configs])
+    keys = jnp.stack([jax.random.PRNGKey(c.run.seed) for c in configs])
     start = time.perf_counter()
     init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
     state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
@@ -53,7 +53,7 @@ def compile_members(base: TrainConfig, members: int):
 def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats: int) -> dict:
     keys, hp, init, chunk, state_shape = programs
     state = jax.block_until_ready(init(keys, hp))
-    while int(state.env_steps[0]) <= base.warmup_steps:  # leave the warm-up behind
+    while int(state.env_steps[0]) <= base.td3.warmup_steps:  # leave the warm-up behind
         state, _ = chunk(state, hp)
     state, metrics = jax.block_until_ready(chunk(state, hp))  # untimed
     times = []
@@ -65,13 +65,13 @@ def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats
     analysis = chunk.memory_analysis()
     temp = getattr(analysis, "temp_size_in_bytes", 0) if analysis is not None else 0
     seconds = float(np.median(times))
-    iters = base.iters_per_chunk
+    iters = base.program.iters_per_chunk
     return {
         "members": members,
         "chunk_s": seconds,
         "compile_s": compile_s,
-        "env_steps_per_s_total": members * iters * base.num_envs / seconds,
-        "updates_per_s_total": members * iters * base.updates_per_iter / seconds,
+        "env_steps_per_s_total": members * iters * base.env.num_envs / seconds,
+        "updates_per_s_total": members * iters * base.td3.updates_per_iter / seconds,
         "memory_per_member_mib": (state_bytes + temp) / members / 2**20,
         "finite": bool(np.all(metrics.finite)),
     }
@@ -92,10 +92,10 @@ def candidate_config(name: str) -> TrainConfig:
 
 def base_config(args: argparse.Namespace) -> TrainConfig:
     """The members' shared config: a candidate's (or the defaults), with the options given here on top."""
-    base = candidate_config(args.candidate) if args.candidate else TrainConfig(num_envs=256, iters_per_chunk=50)
+    base = candidate_config(args.candidate) if args.candidate else TrainConfig.of(num_envs=256, iters_per_chunk=50)
     given = {k: getattr(args, k) for k in ("num_envs", "iters_per_chunk", "actor", "warmup_steps", "network_precision")
              if getattr(args, k) is not None}
-    return dataclasses.replace(base, **given)
+    return base.replace(**given)
 
 
 def render_markdown(data: dict) -> str:
@@ -135,7 +135,7 @@ def main() -> None:
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     base = base_config(args)
-    runtime.set_triton_gemm(base.triton_gemm)  # before the backend starts, as train.py does
+    runtime.set_triton_gemm(base.program.triton_gemm)  # before the backend starts, as train.py does
     jax.config.update("jax_default_matmul_precision", "highest")
     start = time.perf_counter()
     with ThreadPoolExecutor(len(args.members)) as pool:  # XLA compiles concurrently (GIL released)
@@ -151,9 +151,9 @@ def main() -> None:
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
     for r in rows:
         r["time_vs_one_member"] = r["chunk_s"] / one
-    print(f"\n{jax.devices()[0].device_kind}, {base.actor} actor, {base.num_envs} envs per member, "
-          f"{base.iters_per_chunk} iterations x {base.updates_per_iter} updates per chunk, "
-          f"network precision {base.network_precision!r}")
+    print(f"\n{jax.devices()[0].device_kind}, {base.network.actor} actor, {base.env.num_envs} envs per member, "
+          f"{base.program.iters_per_chunk} iterations x {base.td3.updates_per_iter} updates per chunk, "
+          f"network precision {base.program.network_precision!r}")
     results = {"device": jax.devices()[0].device_kind, "candidate": args.candidate, "config": dataclasses.asdict(base),
                "rows": rows}
     show_and_save(results, render_markdown, args.json)

@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     import jax
 
     from snntd3_jax.training import runtime
-    from snntd3_jax.training.checkpoints import CheckpointError
+    from snntd3_jax.files import CheckpointError
     from snntd3_jax.policy.loader import load_policy
     from snntd3_jax.policy.sim2sim import run_policy_sim2sim
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     result = run_policy_sim2sim(policy, args.episodes, args.seed, args.success_radius, args.chunk)
     summary = {
         "checkpoint": str(args.checkpoint),
-        "actor": policy.config.actor,
+        "actor": policy.config.network.actor,
         **result.summary(),
         "wall_s": time.perf_counter() - start,
         "device": jax.devices()[0].device_kind,

@@ -65,7 +65,7 @@ def main() -> None:
     cases = []
     for actor in args.actors:
         for n in args.envs:
-            config = TrainConfig(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
+            config = TrainConfig.of(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
             cases.append((config, make_train(config)))
     key = jax.random.PRNGKey(0)
     start = time.perf_counter()
@@ -86,14 +86,14 @@ def main() -> None:
             state, metrics = jax.block_until_ready(chunk(state, hp))
             times.append(time.perf_counter() - tick)
         seconds = float(np.median(times))
-        iters = config.iters_per_chunk
+        iters = config.program.iters_per_chunk
         rows.append({
-            "actor": config.actor,
-            "num_envs": config.num_envs,
+            "actor": config.network.actor,
+            "num_envs": config.env.num_envs,
             "chunk_s": seconds,
-            "env_steps_per_s": iters * config.num_envs / seconds,
-            "updates_per_s": iters * config.updates_per_iter / seconds,
-            "samples_per_s": iters * config.updates_per_iter * config.batch_size / seconds,
+            "env_steps_per_s": iters * config.env.num_envs / seconds,
+            "updates_per_s": iters * config.td3.updates_per_iter / seconds,
+            "samples_per_s": iters * config.td3.updates_per_iter * config.td3.batch_size / seconds,
             "compile_s": compile_s,
             "finite": bool(metrics.finite),
             "config": {k: v for k, v in dataclasses.asdict(config).items()
@@ -103,8 +103,8 @@ def main() -> None:
         del state, init, chunk
 
     device = jax.devices()[0].device_kind
-    print(f"\n{device}, {args.iters_per_chunk} iterations per timed chunk, batch {TrainConfig.batch_size}, "
-          f"{TrainConfig.updates_per_iter} updates per iteration")
+    print(f"\n{device}, {args.iters_per_chunk} iterations per timed chunk, batch {TrainConfig().td3.batch_size}, "
+          f"{TrainConfig().td3.updates_per_iter} updates per iteration")
     results = {"device": device, "compile_wall_s": compile_wall, "rows": rows}
     show_and_save(results, render_markdown, args.json)
 

@@ -34,16 +34,16 @@ def main() -> None:
     parser.add_argument("--members", type=int, nargs="+", default=[1, 16, 64])
     args = parser.parse_args()
     jax.config.update("jax_default_matmul_precision", "highest")
-    config = TrainConfig(actor=args.actor, num_envs=args.num_envs)
+    config = TrainConfig.of(actor=args.actor, num_envs=args.num_envs)
     trainer = make_train(config)
     hp, key = config.hyperparams(), jax.random.PRNGKey(0)
     state = jax.eval_shape(trainer.init, key, hp)
-    blocks = config.updates_per_iter // config.policy_delay
-    flops, traffic = _cost(lambda s, k: trainer.td3.update(s.learner, s.buffer, k, hp, config.updates_per_iter), state, key)
+    blocks = config.td3.updates_per_iter // config.td3.policy_delay
+    flops, traffic = _cost(lambda s, k: trainer.td3.update(s.learner, s.buffer, k, hp, config.td3.updates_per_iter), state, key)
     update = (flops * blocks, traffic * blocks)
     act = _cost(lambda s: trainer.td3.act(s.learner.actor_params, s.env_state.obs, hp), state)
-    step = _cost(lambda s: jax.vmap(trainer.env.step)(s.env_state, jnp.zeros((config.num_envs, 3))), state)
-    print(f"{args.actor} actor, {config.num_envs} envs, {config.updates_per_iter} updates of batch {config.batch_size} per iteration")
+    step = _cost(lambda s: jax.vmap(trainer.env.step)(s.env_state, jnp.zeros((config.env.num_envs, 3))), state)
+    print(f"{args.actor} actor, {config.env.num_envs} envs, {config.td3.updates_per_iter} updates of batch {config.td3.batch_size} per iteration")
     for name, (f, b) in (("updates", update), ("acting", act), ("env step", step)):
         print(f"  {name:<9} {f / 1e9:8.3f} GFLOP {b / 1e9:8.3f} GB")
     total = update[0] + act[0] + step[0]

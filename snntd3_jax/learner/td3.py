@@ -62,7 +62,8 @@ class TD3:
     """TD3 around an actor and a twin critic (flax modules); all methods are pure."""
 
     def __init__(self, actor: nn.Module, critic: nn.Module, policy_delay: int, batch_size: int,
-                 delay_loop: str = "unroll", n_step: int = 1, num_envs: int = 1, values: jax.Array | None = None):
+                 delay_loop: str = "unroll", n_step: int = 1, num_envs: int = 1, values: jax.Array | None = None,
+                 batch_sharding=None):
         self.actor = actor
         self.critic = critic
         self.values = values  # the atoms' return values of a distributional critic; None: scalar critics
@@ -73,9 +74,9 @@ class TD3:
         self.delay_loop = delay_loop
         self.n_step = int(n_step)
         self.num_envs = int(num_envs)  # rows the buffer gets per iteration (n-step sampling reads its layout)
-        # Set by the host loop on a multi-device mesh: each replayed batch is split over the
-        # devices, so each computes the gradient of its share and XLA sums them (all-reduce).
-        self.batch_sharding = None
+        # On a mesh of devices (snntd3_jax.training.programs.DeviceMesh): each replayed batch is
+        # split over the devices, so each computes the gradient of its share and XLA sums them.
+        self.batch_sharding = batch_sharding
 
     def init(self, key: jax.Array, obs_size: int, action_size: int) -> LearnerState:
         k_actor, k_critic = jax.random.split(key)

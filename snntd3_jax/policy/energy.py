@@ -93,8 +93,8 @@ def energy_report(policy, observations: np.ndarray) -> dict:
         obs = obs[None]
     encoded = two_neuron_encode(obs)
     outputs = int(np.shape(policy.params["params"]["fc3"]["kernel"])[-1])
-    if policy.config.actor != "snn":
-        dense = mlp_macs(encoded.shape[-1], policy.config.hidden, outputs)
+    if policy.config.network.actor != "snn":
+        dense = mlp_macs(encoded.shape[-1], policy.config.network.hidden, outputs)
         return {
             "observations": int(obs.shape[0]),
             "macs_per_action": float(dense),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
-from snntd3_jax.training.checkpoints import jsonable
+from snntd3_jax.files import jsonable
 from snntd3_jax.policy.loader import Policy
 
 
@@ -61,7 +61,7 @@ def run_imu_evaluation(policy: Policy, args) -> int:
     summary = {
         "checkpoint": str(args.checkpoint),
         "imu": source,
-        "actor": policy.config.actor,
+        "actor": policy.config.network.actor,
         "policy_impl": args.policy_impl,
         "radius_m": radius,
         "orientation": stream.orientation,

@@ -16,17 +16,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax.training.checkpoints import (
-    CheckpointError,
-    RunCheckpoints,
-    read_config,
-    read_policy_meta,
-    restore_policy_params,
-)
+from snntd3_jax.checkpoints import RunCheckpoints, read_config
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.learner.networks import make_actor
+from snntd3_jax.files import CheckpointError
 from snntd3_jax.learner import normalization
+from snntd3_jax.learner.networks import make_actor
 from snntd3_jax.learner.spiking import NeuronParams
+from snntd3_jax.policy.files import read_policy_meta, restore_policy_params
 
 
 @dataclasses.dataclass
@@ -38,12 +34,12 @@ class Policy:
 
     def __post_init__(self):
         c = self.config
-        self.module = make_actor(c.actor, c.hidden, c.timesteps, c.reset, c.network_precision,
-                                 obs_norm=c.obs_normalization)
+        self.module = make_actor(c.network.actor, c.network.hidden, c.network.timesteps, c.network.reset,
+                                 c.program.network_precision, obs_norm=c.network.obs_normalization)
         self.neuron = NeuronParams(
-            threshold=jnp.float32(self.config.threshold),
-            surrogate_beta=jnp.float32(self.config.surrogate_beta),
-            leak=jnp.float32(self.config.leak),
+            threshold=jnp.float32(self.config.hyper.threshold),
+            surrogate_beta=jnp.float32(self.config.hyper.surrogate_beta),
+            leak=jnp.float32(self.config.hyper.leak),
         )
         self._jitted = jax.jit(lambda params, obs: self.module.apply(params, obs, self.neuron))
 
@@ -74,8 +70,8 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
         norm_std = np.maximum(np.sqrt(np.asarray(stats["var"], np.float32)), np.float32(normalization.STD_FLOOR))
     w = {name: (np.asarray(p[name]["kernel"], np.float32), np.asarray(p[name]["bias"], np.float32)) for name in ("fc1", "fc2", "fc3")}
     (w1, b1), (w2, b2), (w3, b3) = w["fc1"], w["fc2"], w["fc3"]
-    threshold, leak, steps = np.float32(config.threshold), np.float32(config.leak), config.timesteps
-    subtract, leaky = config.reset == "subtract", config.leak != 1.0
+    threshold, leak, steps = np.float32(config.hyper.threshold), np.float32(config.hyper.leak), config.network.timesteps
+    subtract, leaky = config.network.reset == "subtract", config.hyper.leak != 1.0
 
     def encode(obs):
         obs = np.asarray(obs, np.float32)
@@ -112,12 +108,12 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
         x = np.maximum(x @ w2 + b2, 0)
         return np.tanh(x @ w3 + b3)
 
-    return snn if config.actor == "snn" else mlp
+    return snn if config.network.actor == "snn" else mlp
 
 
 def template_params(config: TrainConfig):
     """Parameters of the right shapes for ``config`` (a restore target)."""
-    module = make_actor(config.actor, config.hidden, config.timesteps, config.reset, obs_norm=config.obs_normalization)
+    module = make_actor(config.network.actor, config.network.hidden, config.network.timesteps, config.network.reset, obs_norm=config.network.obs_normalization)
     return module.init(jax.random.PRNGKey(0), jnp.zeros((1, 18), jnp.float32), NeuronParams.default())
 
 

@@ -83,41 +83,41 @@ def _affine(kernel, bias):
 def _spiking_layer(config: TrainConfig, size: int):
     import nir
 
-    v_threshold = nir_threshold(config.threshold, size)
+    v_threshold = nir_threshold(config.hyper.threshold, size)
     v_reset = np.zeros((size,), np.float32)
-    if config.leak == 1.0:
+    if config.hyper.leak == 1.0:
         return nir.IF(r=np.ones((size,), np.float32), v_threshold=v_threshold, v_reset=v_reset)
-    leak = float(np.float32(config.leak))
+    leak = float(np.float32(config.hyper.leak))
     tau = np.full((size,), 1.0 / (1.0 - leak), np.float64)
     return nir.LIF(tau=tau, r=tau.copy(), v_leak=np.zeros((size,), np.float64), v_threshold=v_threshold, v_reset=v_reset)
 
 
 def check_exportable(config: TrainConfig) -> None:
     """Raises ``ExportError`` for the actors that NIR cannot express exactly."""
-    if config.actor != "snn":
-        raise ExportError(f"only the spiking actor can be exported to NIR, this policy's actor is {config.actor!r}")
-    if config.reset != "zero":
+    if config.network.actor != "snn":
+        raise ExportError(f"only the spiking actor can be exported to NIR, this policy's actor is {config.network.actor!r}")
+    if config.network.reset != "zero":
         raise ExportError(
-            f"reset {config.reset!r} cannot be expressed in NIR (its IF/LIF reset the membrane to v_reset); "
+            f"reset {config.network.reset!r} cannot be expressed in NIR (its IF/LIF reset the membrane to v_reset); "
             "export a checkpoint trained with reset 'zero'"
         )
-    if config.obs_normalization:
+    if config.network.obs_normalization:
         raise ExportError("a policy trained with obs_normalization normalises its input by running statistics, which "
                           "this export does not write as NIR nodes; export a policy trained without it")
-    if not 0.0 <= config.leak <= 1.0:
-        raise ExportError(f"leak must lie in [0, 1] to be a NIR IF or LIF node, got {config.leak}")
+    if not 0.0 <= config.hyper.leak <= 1.0:
+        raise ExportError(f"leak must lie in [0, 1] to be a NIR IF or LIF node, got {config.hyper.leak}")
 
 
 def graph_metadata(config: TrainConfig) -> dict:
     """What the consumer needs beyond the nodes (plain values, kept by ``nir.write``)."""
     return {
         "producer": "snntd3_jax",
-        "timesteps": int(config.timesteps),
+        "timesteps": int(config.network.timesteps),
         "dt": 1.0,
-        "threshold": float(config.threshold),
+        "threshold": float(config.hyper.threshold),
         "spike_condition": "v >= threshold (stored as v > nextafter(threshold, -inf) in float32)",
-        "reset": config.reset,
-        "leak": float(config.leak),
+        "reset": config.network.reset,
+        "leak": float(config.hyper.leak),
         "encoding": ENCODING,
         "input_injection": INJECTION,
         "integration": INTEGRATION,
@@ -165,8 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--checkpoint", type=Path, required=True, help="policy directory, run directory or one checkpoint step")
     parser.add_argument("--nir", type=Path, required=True, help="output NIR file (HDF5), e.g. san.nir")
     args = parser.parse_args(argv)
-    from snntd3_jax.training.checkpoints import CheckpointError
-    from snntd3_jax.cli.paths import file_problem
+    from snntd3_jax.files import CheckpointError
+    from snntd3_jax.paths import file_problem
     from snntd3_jax.policy.loader import load_policy
 
     if problem := file_problem(args.nir):

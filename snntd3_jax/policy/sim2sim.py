@@ -292,7 +292,7 @@ def run_policy_sim2sim(policy, episodes: int, seed: int, success_radius: float |
         act,
         episodes,
         seed,
-        episode_length=policy.config.episode_length,
-        success_radius=success_radius or policy.config.success_radius,
+        episode_length=policy.config.env.episode_length,
+        success_radius=success_radius or policy.config.env.success_radius,
         chunk=chunk,
     )

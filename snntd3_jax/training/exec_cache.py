@@ -14,15 +14,14 @@ come from anyone else. Three guards keep it to the user's own files:
   key, copied in, or changed) is not unpickled but recompiled and overwritten;
 * the folder, the key and the file must belong to the current user and be writable by no one
   else, or the cache is not used;
-* the file name is a hash of everything the program depends on: the configuration (less the
-  seed and the host-loop settings, which no program reads), the JAX and jaxlib versions, the
+* the file name is a hash of everything the program depends on: the configuration (less its
+  host section: the seed and the host loop's settings, which no program reads), the JAX and jaxlib versions, the
   backend and its devices, ``XLA_FLAGS``, and the source of this package and of ``envs``. A
   change to any of them is a miss, never a stale program.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import hashlib
 import hmac
@@ -38,10 +37,8 @@ import jax
 import jaxlib
 from jax.experimental import serialize_executable
 
-from snntd3_jax.config import TrainConfig
+from snntd3_jax.config import STATIC, TRACED, TrainConfig
 
-# Fields read only by the host loop, never by a traced program.
-HOST_ONLY_FIELDS = ("seed", "total_steps", "eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
 _TAG_BYTES = 32
 _PACKAGE = Path(__file__).resolve().parents[1]
 _SOURCES = (_PACKAGE, _PACKAGE.parent / "envs")  # this package and the env it traces
@@ -67,7 +64,7 @@ def _source_hash() -> str:
 
 def fingerprint(config: TrainConfig, program: str) -> str:
     """The hash naming ``program``'s file for ``config`` on this backend, JAX and source."""
-    fields = {k: v for k, v in dataclasses.asdict(config).items() if k not in HOST_ONLY_FIELDS}
+    fields = {role: config.fields_with_role(role) for role in (STATIC, TRACED)}  # the host section reaches no program
     devices = [d.device_kind for d in jax.local_devices()]
     parts = {"program": program, "config": fields, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
              "backend": jax.default_backend(), "devices": devices, "xla_flags": os.environ.get("XLA_FLAGS", ""),

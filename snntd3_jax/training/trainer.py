@@ -83,11 +83,13 @@ class SharedStepEnv:
 class Trainer:
     """Binds a config to the env and the TD3 learner; see the module docstring."""
 
-    def __init__(self, config: TrainConfig, env: Reacher3D | None = None):
+    def __init__(self, config: TrainConfig, env: Reacher3D | None = None, batch_sharding=None):
         self.config = config
-        self.env = env or Reacher3D(episode_length=config.episode_length, success_radius=config.success_radius,
-                                    target_motion=config.target_motion, target_elevation=config.target_elevation,
-                                    start_poses=config.start_poses)
+        self.given_env = env  # None: the env the config describes
+        e, net, program = config.env, config.network, config.program
+        self.env = env or Reacher3D(episode_length=e.episode_length, success_radius=e.success_radius,
+                                    target_motion=e.target_motion, target_elevation=e.target_elevation,
+                                    start_poses=e.start_poses)
         # Evaluation is the paper's metric, on fixed targets drawn uniformly in volume from the
         # task's start poses, whatever the training episodes do.
         self.eval_env = self.env
@@ -95,18 +97,18 @@ class Trainer:
                          (("target_motion", "fixed"), ("target_elevation", "volume"), ("start_poses", "task")))
         if training != ("fixed", "volume", "task"):
             self.eval_env = Reacher3D(episode_length=self.env.episode_length, success_radius=self.env.success_radius)
-        if config.share_env_step:
+        if program.share_env_step:
             shared = SharedStepEnv(self.env)
             self.eval_env = shared if self.eval_env is self.env else SharedStepEnv(self.eval_env)
             self.env = shared
-        precision = config.network_precision
-        actor = make_actor(config.actor, config.hidden, config.timesteps, config.reset, precision,
-                           time_loop=config.time_loop, obs_norm=config.obs_normalization)
-        critic = TwinCritic(config.hidden, precision, widths=config.critic_hidden_sizes, layer_norm=config.critic_layer_norm,
-                            atoms=config.critic_atoms)
-        values = distributional.support(config.critic_atoms, config.critic_v_min, config.critic_v_max) if config.critic_atoms else None
-        self.td3 = TD3(actor, critic, config.policy_delay, config.batch_size, delay_loop=config.delay_loop,
-                       n_step=config.n_step, num_envs=config.num_envs, values=values)
+        precision = program.network_precision
+        actor = make_actor(net.actor, net.hidden, net.timesteps, net.reset, precision,
+                           time_loop=program.time_loop, obs_norm=net.obs_normalization)
+        critic = TwinCritic(net.hidden, precision, widths=net.critic_hidden_sizes, layer_norm=net.critic_layer_norm,
+                            atoms=net.critic_atoms)
+        values = distributional.support(net.critic_atoms, net.critic_v_min, net.critic_v_max) if net.critic_atoms else None
+        self.td3 = TD3(actor, critic, config.td3.policy_delay, config.td3.batch_size, delay_loop=program.delay_loop,
+                       n_step=config.td3.n_step, num_envs=e.num_envs, values=values, batch_sharding=batch_sharding)
 
     # -- state -------------------------------------------------------------------------
     def init(self, key: jax.Array, hp: HyperParams) -> TrainState:
@@ -115,21 +117,21 @@ class Trainer:
         cfg = self.config
         learner = self.td3.init(k_learner, self.env.observation_size, self.env.action_size)
         k_env, k_phase = jax.random.split(k_env)
-        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, cfg.num_envs))
+        env_state = jax.vmap(self.env.reset)(jax.random.split(k_env, cfg.env.num_envs))
         # Spread the envs over the episode, so that episodes do not all end at once and the
         # buffer sees every phase of an episode from the start.
-        phase = jax.random.randint(k_phase, (cfg.num_envs,), 0, self.env.episode_length, jnp.int32)
+        phase = jax.random.randint(k_phase, (cfg.env.num_envs,), 0, self.env.episode_length, jnp.int32)
         env_state = env_state.replace(steps=phase)
-        buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size, episode_ends=cfg.n_step > 1)
+        buffer = buffer_init(cfg.buffer_capacity, self.env.observation_size, self.env.action_size, episode_ends=cfg.td3.n_step > 1)
         zero = jnp.zeros((), jnp.int32)
-        std = self._draw_stds(jax.random.fold_in(k_phase, 1)) if cfg.exploration_range else None
+        std = self._draw_stds(jax.random.fold_in(k_phase, 1)) if cfg.td3.exploration_range else None
         return TrainState(learner=learner, env_state=env_state, buffer=buffer, key=key, iteration=zero, env_steps=zero,
                           exploration_std=std)
 
     def _draw_stds(self, key: jax.Array) -> jax.Array:
         """(num_envs,) exploration stds, uniform in [exploration_noise_min, exploration_noise_max]."""
         cfg = self.config
-        return jax.random.uniform(key, (cfg.num_envs,), jnp.float32, cfg.exploration_noise_min, cfg.exploration_noise_max)
+        return jax.random.uniform(key, (cfg.env.num_envs,), jnp.float32, cfg.td3.exploration_noise_min, cfg.td3.exploration_noise_max)
 
     # -- acting ------------------------------------------------------------------------
     def _collect(self, state: TrainState, hp: HyperParams):
@@ -144,14 +146,14 @@ class Trainer:
         cfg = self.config
         key, k_random, k_noise = jax.random.split(state.key, 3)
         obs = state.env_state.obs
-        shape = (cfg.num_envs, self.env.action_size)
-        if cfg.obs_normalization:
+        shape = (cfg.env.num_envs, self.env.action_size)
+        if cfg.network.obs_normalization:
             state = state.replace(learner=_with_obs_stats(state.learner, obs))
         std = hp.exploration_noise if state.exploration_std is None else state.exploration_std[:, None]
         policy_action = self.td3.act(state.learner.actor_params, obs, hp)
         policy_action = jnp.clip(policy_action + std * jax.random.normal(k_noise, shape), -1.0, 1.0)
         random_action = jax.random.uniform(k_random, shape, minval=-1.0, maxval=1.0)
-        action = jnp.where(state.env_steps < cfg.warmup_iters * cfg.num_envs, random_action, policy_action)
+        action = jnp.where(state.env_steps < cfg.warmup_iters * cfg.env.num_envs, random_action, policy_action)
         env_state = jax.vmap(self.env.step)(state.env_state, action)
         transition = Transition(
             obs=obs,
@@ -159,7 +161,7 @@ class Trainer:
             reward=env_state.reward,
             next_obs=env_state.final_obs,
             terminal=env_state.done.astype(jnp.float32),
-            episode_end=env_state.episode_done.astype(jnp.float32) if cfg.n_step > 1 else None,
+            episode_end=env_state.episode_done.astype(jnp.float32) if cfg.td3.n_step > 1 else None,
         )
         if state.exploration_std is not None:
             fresh = self._draw_stds(jax.random.fold_in(k_noise, 1))
@@ -168,7 +170,7 @@ class Trainer:
             env_state=env_state,
             buffer=buffer_add(state.buffer, transition),
             key=key,
-            env_steps=state.env_steps + cfg.num_envs,
+            env_steps=state.env_steps + cfg.env.num_envs,
         )
         return state, _episode_sums(env_state)
 
@@ -180,13 +182,13 @@ class Trainer:
         cfg = self.config
 
         def learn(learner):
-            return self.td3.update(learner, state.buffer, k_update, hp, cfg.updates_per_iter)
+            return self.td3.update(learner, state.buffer, k_update, hp, cfg.td3.updates_per_iter)
 
         def wait(learner):
             zero = jnp.zeros((), jnp.float32)
             return learner, UpdateInfo(critic_loss=zero, actor_loss=zero, q_mean=zero)
 
-        learning = state.env_steps > cfg.warmup_iters * cfg.num_envs
+        learning = state.env_steps > cfg.warmup_iters * cfg.env.num_envs
         learner, info = jax.lax.cond(learning, learn, wait, state.learner)
         state = state.replace(learner=learner, key=key, iteration=state.iteration + 1)
         return state, (info, episode_sums)
@@ -194,7 +196,7 @@ class Trainer:
     def chunk(self, state: TrainState, hp: HyperParams):
         """``iters_per_chunk`` iterations in one ``lax.scan``; returns (state, ChunkMetrics)."""
         state, (info, sums) = jax.lax.scan(
-            lambda s, _: self.iteration(s, hp), state, None, length=self.config.iters_per_chunk
+            lambda s, _: self.iteration(s, hp), state, None, length=self.config.program.iters_per_chunk
         )
         info = jax.tree.map(jnp.mean, info)
         sums = jax.tree.map(jnp.sum, sums)
@@ -216,7 +218,7 @@ class Trainer:
     def evaluate(self, actor_params, key: jax.Array, hp: HyperParams, episodes: int | None = None) -> EvalMetrics:
         """The deterministic policy on ``episodes`` fresh random targets, fixed within each episode
         (also when training uses ``target_motion`` "jumps" or "glides")."""
-        episodes = episodes or self.config.eval_episodes
+        episodes = episodes or self.config.program.eval_episodes
         return evaluate_mjx(self.eval_env, lambda obs: self.td3.act(actor_params, obs, hp), key, episodes)
 
     def train(self, key: jax.Array, hp: HyperParams):
@@ -246,9 +248,10 @@ def _episode_sums(env_state: EnvState) -> dict[str, jax.Array]:
     }
 
 
-def make_train(config: TrainConfig, env: Reacher3D | None = None) -> Trainer:
-    """The training functions for ``config`` (see the module docstring)."""
-    return Trainer(config, env)
+def make_train(config: TrainConfig, env: Reacher3D | None = None, batch_sharding=None) -> Trainer:
+    """The training functions for ``config`` (see the module docstring); ``batch_sharding`` splits
+    each replayed batch over devices (``programs.DeviceMesh`` passes it)."""
+    return Trainer(config, env, batch_sharding)
 
 
 __all__ = ["ChunkMetrics", "TrainState", "Trainer", "UpdateInfo", "make_train"]

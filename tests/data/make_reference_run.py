@@ -2,7 +2,7 @@
 
 The redesign of the run driver (issue: one driver, a config by layer) must leave a default
 run bit for bit as it was; this file holds what the code before it produced, and
-tests/test_reference_run.py trains the same config again and compares. Run it again only
+tests/training/test_reference_run.py trains the same config again and compares. Run it again only
 when a change of behaviour is meant, and say so in the commit:
 
     XLA_FLAGS="--xla_cpu_multi_thread_eigen=true --xla_backend_optimization_level=0" \
@@ -42,12 +42,12 @@ def state_of(state) -> dict[str, np.ndarray]:
 
 def main() -> None:
     jax.config.update("jax_default_matmul_precision", "highest")
-    from snntd3_jax.training.checkpoints import RunCheckpoints
+    from snntd3_jax.checkpoints import RunCheckpoints
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.training.driver import run_training
+    from snntd3_jax.training.run_dir import run_training
     from snntd3_jax.training.trainer import make_train
 
-    config = TrainConfig(**TINY)
+    config = TrainConfig.of(**TINY)
     with tempfile.TemporaryDirectory() as tmp:
         run_dir = Path(tmp) / "run"
         run_training(config, run_dir, echo=lambda s: None)

@@ -1,0 +1,310 @@
+"""What a training run does between chunks: the driver's hooks (``snntd3_jax.training.driver``).
+
+* ``DivergenceCheck``: a non-finite loss or parameter stops the run before anything of that
+  chunk is written, so the last checkpoint stays the last good one;
+* ``Evaluator``: every ``eval_every`` chunks and after the last, the deterministic policy on
+  fresh targets; the stop rule (``stop_success``, with ``stop_confirm`` a second evaluation on
+  as many fresh targets) and the first success;
+* ``BestPolicy``: ``policy_best/`` rewritten whenever an evaluation beats the earlier ones
+  (the lower of its reached and held rates, then held);
+* ``CsvLog``: ``log.csv``, and TensorBoard events on a background thread where installed;
+* ``Progress``: the printed line per chunk;
+* ``Checkpointer``: every ``checkpoint_every`` chunks or ``checkpoint_every_s`` seconds, and at
+  the end.
+
+Evaluations draw fresh targets each time, so a fresh-seed ``evaluate.py`` is the honest
+figure for a run's policy.
+"""
+
+from __future__ import annotations
+
+import csv
+import shutil
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.policy.files import export_policy, jsonable
+from snntd3_jax.checkpoints import RunCheckpoints
+from snntd3_jax.training.driver import ChunkReport, Hook, Run, timed
+
+EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
+CONFIRM_FOLD = 1  # a confirming evaluation's key: the evaluation's own, folded with this
+FIRST_SUCCESS = 0.95  # what counts as a run's first success when it has no stop_success
+
+LOG_FIELDS = (
+    "chunk", "env_steps", "wall_s", "train_s", "env_steps_per_s", "updates_per_s", "critic_loss", "actor_loss",
+    "q_mean", "episodes", "episode_return", "reached_rate", "held_rate", "final_distance_mm",
+    "eval_reached_rate", "eval_held_rate", "eval_final_distance_mm",
+)
+
+
+class TrainingDiverged(RuntimeError):
+    """A non-finite loss or parameter; the message says where and which checkpoint survives."""
+
+
+class DivergenceCheck(Hook):
+    """Raises ``TrainingDiverged`` after a chunk with a non-finite loss or parameter."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = run_dir
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        metrics = report.metrics
+        if not bool(metrics.finite):
+            raise TrainingDiverged(
+                f"non-finite loss or parameter in chunk {report.chunk} (critic loss {float(metrics.critic_loss)}, "
+                f"actor loss {float(metrics.actor_loss)}); last good checkpoint: chunk "
+                f"{run.meta.get('saved_chunk', 0)} in {self.run_dir}"
+            )
+
+
+def score(record: dict[str, Any]) -> tuple[float, float]:
+    """What "best" means for an evaluation: the lower of reached and held first, then held."""
+    return min(record["reached_rate"], record["held_rate"]), record["held_rate"]
+
+
+def confirmed_score(record: dict[str, Any]) -> float:
+    """The lower rate over an evaluation and its confirmation (``record["confirm"]``), if any."""
+    confirm = record.get("confirm")
+    return min(score(record)[0], score(confirm)[0]) if confirm else score(record)[0]
+
+
+def eval_key(config: TrainConfig) -> jax.Array:
+    """The key whose folds (by chunk) give a run's evaluation targets."""
+    return jax.random.PRNGKey(config.run.seed + EVAL_SEED_OFFSET)
+
+
+class Evaluator(Hook):
+    """Evaluates on schedule, applies the stop rule and records ``meta["evals"]`` and the first success."""
+
+    def start(self, run: Run) -> None:
+        self.key = eval_key(run.config)
+
+    def _evaluate(self, run: Run, key: jax.Array) -> dict[str, Any]:
+        with timed(run.meta, "eval_s"):
+            return run.programs.evaluate(run.state.learner.actor_params, key, run.hp).summary()
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        cfg = run.config.run
+        if not ((cfg.eval_every and report.chunk % cfg.eval_every == 0) or report.final):
+            return
+        key = jax.random.fold_in(self.key, report.chunk)
+        summary = self._evaluate(run, key)
+        report.row.update(eval_reached_rate=summary["reached_rate"], eval_held_rate=summary["held_rate"],
+                          eval_final_distance_mm=summary["final_distance_mm_median"])
+        row = report.row
+        record = {"chunk": report.chunk, "env_steps": int(row["env_steps"]), "wall_s": row["wall_s"],
+                  "train_s": row["train_s"], **summary}
+        run.meta["evals"].append(record)
+        report.evaluation = record
+        success, target = score(record)[0], cfg.stop_success or FIRST_SUCCESS
+        if cfg.stop_confirm and success >= target:
+            record["confirm"] = self._evaluate(run, jax.random.fold_in(key, CONFIRM_FOLD))
+            success = confirmed_score(record)
+            run.echo(f"confirmation on fresh targets: reached {record['confirm']['reached_rate']:.3f}, "
+                     f"held {record['confirm']['held_rate']:.3f}")
+        if run.meta["first_success"] is None and success >= target:
+            run.meta["first_success"] = record
+        if cfg.stop_success > 0 and success >= cfg.stop_success:
+            checked = " in both evaluations" if "confirm" in record else ""
+            run.request_stop(f"evaluation: reached and held both >= {cfg.stop_success}{checked} (lowest {success:.3f})")
+
+
+def replace_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict[str, Any]) -> None:
+    """Writes the policy beside ``policy_dir`` first, then swaps it in, so that a crash mid-write
+    leaves the previous one (or its replacement) whole."""
+    fresh = policy_dir.with_name(policy_dir.name + ".partial")
+    stale = policy_dir.with_name(policy_dir.name + ".old")
+    for leftover in (fresh, stale):
+        shutil.rmtree(leftover, ignore_errors=True)
+    export_policy(fresh, config, actor_params, info=info)
+    if policy_dir.exists():
+        policy_dir.rename(stale)
+    fresh.rename(policy_dir)
+    shutil.rmtree(stale, ignore_errors=True)
+
+
+class BestPolicy(Hook):
+    """Keeps the actor of the best evaluation so far in ``policy_dir``."""
+
+    def __init__(self, policy_dir: Path):
+        self.policy_dir = policy_dir
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        record = report.evaluation
+        best = run.meta.get("best_eval")
+        if record is None or (best is not None and score(record) <= score(best)):
+            return
+        run.meta["best_eval"] = record
+        with timed(run.phases, "write_s"):  # on this thread: orbax's saves must not overlap
+            replace_policy(self.policy_dir, run.config, run.state.learner.actor_params, {"best_eval": record})
+
+
+class Background:
+    """One worker thread for a run's slow writes that the loop need not wait for (TensorBoard
+    events; not orbax, whose saves must not overlap), done in the order given. A write that
+    failed raises on the loop's thread at the next ``submit`` or at ``close``, so no error is lost."""
+
+    def __init__(self):
+        self.pool = ThreadPoolExecutor(1, thread_name_prefix="snntd3-writes")
+        self.pending: list[Future] = []
+
+    def submit(self, fn: Callable[..., Any], *args) -> Future:
+        self.raise_failed()
+        future = self.pool.submit(fn, *args)
+        self.pending.append(future)
+        return future
+
+    def raise_failed(self) -> None:
+        """Raises the first failed write among those done; forgets the ones that succeeded."""
+        running = []
+        for future in self.pending:
+            if not future.done():
+                running.append(future)
+            elif future.exception() is not None:
+                raise future.exception()
+        self.pending = running
+
+    def close(self, check: bool = True) -> None:
+        """Waits for every write; ``check`` raises the first that failed."""
+        self.pool.shutdown(wait=True)
+        if check:
+            self.raise_failed()
+
+
+def tensorboard_writer(path: Path):
+    """A TensorBoard ``SummaryWriter`` for ``path``, or None when neither torch's nor tensorboardX's is installed."""
+    for module in ("torch.utils.tensorboard", "tensorboardX"):
+        try:
+            writer_cls = __import__(module, fromlist=["SummaryWriter"]).SummaryWriter
+            return writer_cls(str(path))
+        except Exception:  # not installed, or installed without tensorboard
+            continue
+    return None
+
+
+class CsvLog(Hook):
+    """``log.csv`` (appended to on resume) and TensorBoard events, which are opened (torch's import
+    can take seconds) and written on the background thread."""
+
+    def __init__(self, run_dir: Path, append: bool, background: Background,
+                 writer: Callable[[Path], Any] = tensorboard_writer):
+        self.path = run_dir / "log.csv"
+        self.tensorboard_dir = run_dir / "tensorboard"
+        self.append, self.background, self.writer = append, background, writer
+        self.file = None
+
+    def start(self, run: Run) -> None:
+        new = not (self.append and self.path.is_file())
+        self.file = open(self.path, "w" if new else "a", newline="")
+        self.csv = csv.DictWriter(self.file, fieldnames=LOG_FIELDS, extrasaction="ignore", restval="")
+        if new:
+            self.csv.writeheader()
+        self.tensorboard = self.background.submit(self.writer, self.tensorboard_dir)
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        with timed(run.phases, "write_s"):
+            row = _plain(report.row)
+            self.csv.writerow(row)
+            self.file.flush()
+            scalars = {k: float(v) for k, v in row.items() if k not in ("chunk", "env_steps") and v not in ("", None)}
+            self.background.submit(self._tensorboard_row, scalars, int(row["env_steps"]))
+
+    def _tensorboard_row(self, scalars: dict[str, float], step: int) -> None:
+        writer = self.tensorboard.result()
+        if writer is not None:
+            for key, value in scalars.items():
+                writer.add_scalar(key, value, step)
+
+    def finish(self, run: Run) -> None:
+        self.close()  # before the run's files are finished, which waits for the background writes
+
+    def _close_tensorboard(self) -> None:
+        writer = self.tensorboard.result()
+        if writer is not None:
+            writer.close()
+
+    def close(self) -> None:
+        """Closes the CSV now and TensorBoard after the writes queued before it."""
+        if self.file is not None:
+            self.file.close()
+            self.file = None
+            self.background.submit(self._close_tensorboard)
+
+
+def _plain(row: dict[str, Any]) -> dict[str, Any]:
+    """A log row with numpy scalars as Python numbers (ints for the counts)."""
+    out = {}
+    for key, value in row.items():
+        if key in ("chunk", "env_steps", "episodes"):
+            out[key] = int(value)
+        elif value == "" or value is None:
+            out[key] = ""
+        else:
+            out[key] = float(value) if key not in ("wall_s", "train_s") else value
+    return out
+
+
+class Progress(Hook):
+    """The printed line per chunk: steps, speed, training episodes and the evaluation."""
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        with timed(run.phases, "write_s"):
+            run.echo(progress_line(run.config, report.chunk, _plain(report.row)))
+
+    def finish(self, run: Run) -> None:
+        if run.stop_reason and run.stop_reason != "interrupted":
+            run.echo(f"{run.stop_reason}: stopping")
+
+
+def progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
+    eval_part = ""
+    if row.get("eval_reached_rate", "") != "":
+        eval_part = f" | eval reached {row['eval_reached_rate']:.3f} held {row['eval_held_rate']:.3f}"
+    if row["episodes"]:
+        train_part = f"return {row['episode_return']:8.1f} reached {row['reached_rate']:.3f} held {row['held_rate']:.3f}"
+    else:
+        train_part = "no episode ended in this chunk".ljust(46)
+    return (
+        f"[{chunk:>4}/{config.total_chunks}] {row['env_steps']:>12,} steps "
+        f"{row['env_steps_per_s'] / 1e3:7.1f}k steps/s {row['updates_per_s']:7.0f} upd/s "
+        f"{train_part}{eval_part} ({row['wall_s']:.0f}s)"
+    )
+
+
+class Checkpointer(Hook):
+    """Checkpoints by chunks or by wall clock, and the last chunk at the end."""
+
+    def __init__(self, checkpoints: RunCheckpoints):
+        self.checkpoints = checkpoints
+
+    def start(self, run: Run) -> None:
+        run.meta["saved_chunk"] = run.chunk
+        self.saved_at = time.perf_counter()
+
+    def _save(self, run: Run) -> None:
+        self.checkpoints.save(run.chunk, run.state, jsonable(run.meta))
+        run.meta["saved_chunk"], self.saved_at = run.chunk, time.perf_counter()
+
+    def after_chunk(self, run: Run, report: ChunkReport) -> None:
+        cfg = run.config.run
+        by_chunks = cfg.checkpoint_every and report.chunk % cfg.checkpoint_every == 0
+        by_time = cfg.checkpoint_every_s and time.perf_counter() - self.saved_at >= cfg.checkpoint_every_s
+        if by_chunks or by_time or report.final:
+            with timed(run.phases, "write_s"):
+                self._save(run)
+
+    def finish(self, run: Run) -> None:
+        if run.chunk != run.meta["saved_chunk"]:
+            self._save(run)
+
+
+__all__ = [
+    "Background", "BestPolicy", "Checkpointer", "CsvLog", "DivergenceCheck", "Evaluator", "Progress",
+    "TrainingDiverged", "confirmed_score", "eval_key", "progress_line", "replace_policy", "score",
+]

@@ -1,0 +1,182 @@
+"""The compiled programs of a training run, for one device, a mesh of devices or sweep members.
+
+``compile_programs(trainer, placement)`` traces the trainer's pure functions and compiles
+them ahead of time into ``Programs``: ``init(key, hp) -> state``, ``chunk(state, hp) ->
+(state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``.
+The placement says where the state lives:
+
+* ``OneDevice()``: the default device; the executable cache can hold these programs;
+* ``DeviceMesh(mesh)``: the envs split over the mesh's devices and, by default, each replayed
+  batch too, so that the gradients are averaged across devices (docs/multi_gpu.md);
+* ``SweepMembers(n)``: ``n`` members of a sweep as one vmapped program (keys and
+  hyperparameters stacked), optionally one member per device of a mesh.
+
+Each program's XLA compile starts in a thread as soon as it is lowered (chunk first, the
+longest), so the next one is traced while the first compiles; XLA releases the GIL.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, Callable
+
+import jax
+from jax.sharding import Mesh
+
+from snntd3_jax.training import sharding
+from snntd3_jax.training.trainer import Trainer, make_train
+
+PROGRAMS = ("chunk", "evaluate", "init")  # in the order they are compiled
+
+
+@dataclasses.dataclass(frozen=True)
+class OneDevice:
+    """The state on the default device."""
+
+    members: int = 0  # no member axis
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceMesh:
+    """The envs (and, with ``data_parallel``, each replayed batch) split over ``mesh``; the replay
+    buffer ``replicated`` or ``sharded`` along its capacity (snntd3_jax.training.sharding)."""
+
+    mesh: Mesh
+    buffer: str = "replicated"
+    data_parallel: bool = True
+    members: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepMembers:
+    """``members`` sweep members as one vmapped program; with ``mesh``, one member per device."""
+
+    members: int
+    mesh: Mesh | None = None
+
+
+Placement = OneDevice | DeviceMesh | SweepMembers
+
+
+@dataclasses.dataclass
+class Programs:
+    """The three compiled programs and what they were compiled for."""
+
+    trainer: Trainer  # the functions they were traced from
+    placement: Placement
+    init: Callable[..., Any]
+    chunk: Callable[..., Any]
+    evaluate: Callable[..., Any]
+    compile_s: float
+    state_shardings: Any = None  # DeviceMesh: where each leaf of the state lives
+    from_cache: bool = False
+
+    def place(self, state):
+        """A state (e.g. restored on the host) placed where ``chunk`` expects it."""
+        if self.state_shardings is None:
+            return state
+        return sharding.shard_state(state, self.state_shardings)
+
+
+def compile_programs(trainer: Trainer, placement: Placement = OneDevice(), *, key: jax.Array, hp,
+                     cache=None, echo: Callable[[str], None] = print) -> Programs:
+    """Compiles ``trainer``'s init, chunk and evaluation programs for ``placement``.
+
+    ``key`` and ``hp`` are examples of the programs' arguments (stacked over members for
+    ``SweepMembers``). ``cache`` (an ``exec_cache.ExecutableCache``) serves ``OneDevice``
+    programs from disk when it has all three and stores them when it has not.
+    """
+    if isinstance(placement, SweepMembers):
+        return _members(trainer, placement, key, hp)
+    if isinstance(placement, DeviceMesh):
+        return _mesh(trainer, placement, key, hp)
+    return _one_device(trainer, placement, key, hp, cache, echo)
+
+
+def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
+    config = trainer.config
+    if cache is not None:
+        start = time.perf_counter()
+        loaded = {name: cache.load(config, name) for name in PROGRAMS}
+        if all(program is not None for program in loaded.values()):
+            echo(f"loaded the compiled programs from the executable cache {cache.directory}")
+            return Programs(trainer, placement, **loaded, compile_s=time.perf_counter() - start, from_cache=True)
+    state = jax.eval_shape(trainer.init, key, hp)
+    compiled, seconds = compile_concurrently({
+        "chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp)),
+        "evaluate": (jax.jit(_evaluation(trainer)), (state.learner.actor_params, key, hp)),
+        "init": (jax.jit(trainer.init), (key, hp)),
+    })
+    if cache is not None:
+        try:
+            for name, program in compiled.items():
+                cache.store(config, name, program)
+        except (OSError, TypeError, ValueError) as err:  # a full disk, or a backend that cannot serialise
+            echo(f"executable cache not written: {err}")
+    return Programs(trainer, placement, **compiled, compile_s=seconds)
+
+
+def _mesh(trainer, placement: DeviceMesh, key, hp) -> Programs:
+    mesh, config = placement.mesh, trainer.config
+    devices = mesh.devices.size
+    if placement.data_parallel:
+        if config.td3.batch_size % devices:
+            raise ValueError(f"batch_size ({config.td3.batch_size}) must be divisible by the number of devices ({devices})")
+        trainer = make_train(config, trainer.given_env, batch_sharding=sharding.batch_sharding(mesh))
+    state = jax.eval_shape(trainer.init, key, hp)
+    shardings = sharding.state_shardings(state, mesh, config.env.num_envs, config.buffer_capacity, buffer=placement.buffer)
+    whole = sharding.replicated(mesh)
+    compiled, seconds = compile_concurrently({
+        "chunk": (jax.jit(trainer.chunk, in_shardings=(shardings, whole), out_shardings=(shardings, whole),
+                          donate_argnums=(0,)), (state, hp)),
+        "evaluate": (jax.jit(_evaluation(trainer)), (state.learner.actor_params, key, hp)),
+        "init": (jax.jit(trainer.init, in_shardings=(whole, whole), out_shardings=shardings), (key, hp)),
+    })
+    return Programs(trainer, placement, **compiled, compile_s=seconds, state_shardings=shardings)
+
+
+def _members(trainer, placement: SweepMembers, keys, hp) -> Programs:
+    init, chunk, evaluate = jax.vmap(trainer.init), jax.vmap(trainer.chunk), jax.vmap(_evaluation(trainer))
+    state = jax.eval_shape(init, keys, hp)
+    if placement.mesh is None:
+        jitted = {"chunk": jax.jit(chunk, donate_argnums=(0,)), "evaluate": jax.jit(evaluate), "init": jax.jit(init)}
+        shardings = None
+    else:
+        mesh = placement.mesh
+        shardings = sharding.member_shardings(state, mesh)
+        hp_sh, key_sh = sharding.member_shardings(hp, mesh), sharding.member_shardings(keys, mesh)
+        metrics_sh = sharding.batch_sharding(mesh)
+        jitted = {
+            "chunk": jax.jit(chunk, in_shardings=(shardings, hp_sh), out_shardings=(shardings, metrics_sh), donate_argnums=(0,)),
+            "evaluate": jax.jit(evaluate, in_shardings=(shardings.learner.actor_params, key_sh, hp_sh)),
+            "init": jax.jit(init, in_shardings=(key_sh, hp_sh), out_shardings=shardings),
+        }
+    compiled, seconds = compile_concurrently({
+        "chunk": (jitted["chunk"], (state, hp)),
+        "evaluate": (jitted["evaluate"], (state.learner.actor_params, keys, hp)),
+        "init": (jitted["init"], (keys, hp)),
+    })
+    return Programs(trainer, placement, **compiled, compile_s=seconds, state_shardings=shardings)
+
+
+def _evaluation(trainer: Trainer) -> Callable:
+    """``evaluate(actor_params, key, hp)``: the trainer's evaluation on its default episodes."""
+    return lambda params, key, hp: trainer.evaluate(params, key, hp)
+
+
+def compile_concurrently(programs: dict[str, tuple[Any, tuple]]) -> tuple[dict[str, Any], float]:
+    """AOT-compiles ``{name: (jitted function, example args)}``; returns ({name: compiled}, seconds).
+
+    Tracing and lowering (Python, holding the GIL) run in turn, in the order given; each
+    program's XLA compilation starts in a thread as soon as it is lowered.
+    """
+    start = time.perf_counter()
+    with ThreadPoolExecutor(len(programs)) as pool:
+        futures = {name: pool.submit(jitted.lower(*args).compile) for name, (jitted, args) in programs.items()}
+        compiled = {name: future.result() for name, future in futures.items()}
+    return compiled, time.perf_counter() - start
+
+
+__all__ = ["DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs"]

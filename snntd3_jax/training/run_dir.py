@@ -1,0 +1,197 @@
+"""A training run kept in a directory: its config, log, checkpoints, policies and summary.
+
+``run_training(config, run_dir)`` is what ``train.py`` does: compile the programs for one
+device or a mesh (``programs.compile_programs``), start from a fresh state or the latest
+checkpoint, and run the driver (``driver.run``) with the hooks that write the directory:
+
+    config.json         the config (written first)
+    log.csv             a row per chunk (tensorboard/ too, where installed)
+    checkpoints/<N>/    the full training state every checkpoint_every(_s), and the last chunk
+    policy_best/        the actor of the best evaluation so far
+    policy/             the actor at the end
+    summary.json        timings, the evaluations, the first success (written last)
+    learning_curve.png  return and success rates against env steps
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import jax
+import numpy as np
+
+from snntd3_jax.checkpoints import RunCheckpoints, write_config
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.files import jsonable, write_text_atomic
+from snntd3_jax.policy.files import export_policy
+from snntd3_jax.training import runtime, sharding
+from snntd3_jax.training.driver import Hook, Run, run, timed
+from snntd3_jax.training.hooks import (Background, BestPolicy, Checkpointer, CsvLog, DivergenceCheck, Evaluator,
+                                       Progress, TrainingDiverged, tensorboard_writer)
+from snntd3_jax.training.programs import DeviceMesh, OneDevice, compile_programs
+from snntd3_jax.training.trainer import make_train
+
+BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
+# What a run writes into its directory; ``earlier_run`` and ``clear_run`` look for these alone.
+RUN_OUTPUTS = ("config.json", "log.csv", "summary.json", "learning_curve.png", "checkpoints", "tensorboard",
+               "policy", BEST_POLICY)
+
+
+def earlier_run(run_dir: str | Path) -> list[str]:
+    """The outputs of an earlier run in ``run_dir`` that a fresh run would overwrite or mix with."""
+    return [name for name in RUN_OUTPUTS if (Path(run_dir) / name).exists()]
+
+
+def clear_run(run_dir: str | Path) -> None:
+    """Removes an earlier run's outputs (and nothing else) from ``run_dir``, so that no stale
+    checkpoint outlives it for a later ``--resume`` to pick up."""
+    for name in earlier_run(run_dir):
+        path = Path(run_dir) / name
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
+
+
+class RunFiles(Hook):
+    """At the end: the final policy, the summary and the learning curve."""
+
+    def __init__(self, run_dir: Path, background: Background):
+        self.run_dir, self.background = run_dir, background
+        self.summary: dict[str, Any] | None = None
+
+    def finish(self, run_: Run) -> None:
+        start = time.perf_counter()
+        meta = run_.meta
+        summary = {
+            "run_dir": str(self.run_dir),
+            "device": jax.devices()[0].device_kind,
+            "chunks": run_.chunk,
+            "env_steps": int(run_.state.env_steps),
+            "compile_s": meta["compile_s"],
+            "train_s": meta["train_s"],
+            "eval_s": meta.get("eval_s", 0.0),
+            "wall_s": run_.wall_s(),
+            **run_.phases,
+            "finished": run_.chunk >= run_.config.total_chunks or meta["first_success"] is not None,
+            "stop_reason": run_.stop_reason,
+            "last_eval": meta["evals"][-1] if meta["evals"] else None,
+            "first_success": meta["first_success"],
+            "best_eval": meta.get("best_eval"),
+        }
+        export_policy(self.run_dir / "policy", run_.config, run_.state.learner.actor_params, info={"trained": summary})
+        self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
+        summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
+        summary["wall_s"] = run_.wall_s()
+        write_text_atomic(self.run_dir / "summary.json", json.dumps(jsonable(summary), indent=2) + "\n")
+        plot_curve(self.run_dir)
+        self.summary = summary
+
+
+def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False, echo: Callable[[str], None] = print,
+                 max_chunks: int | None = None, devices: int | None = None, executable_cache: Any = None,
+                 tensorboard: Callable[[Path], Any] = tensorboard_writer) -> dict[str, Any]:
+    """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
+
+    ``resume`` continues from the latest checkpoint of ``run_dir``. ``max_chunks`` stops after
+    that many chunks in this call (tests use it to simulate an interruption). ``devices``
+    (default: all) spreads the envs over a device mesh and splits each replayed batch, so that
+    the gradients are averaged across devices (docs/multi_gpu.md); ``num_envs`` and
+    ``batch_size`` are totals. ``executable_cache`` (one device only) loads the compiled
+    programs from it when it has them and stores them when it has not.
+    """
+    wall_start = time.perf_counter()
+    runtime.set_triton_gemm(config.program.triton_gemm)  # before the backend starts, or a one-line error
+    run_dir = Path(run_dir).resolve()
+    run_dir.mkdir(parents=True, exist_ok=True)
+    primary = jax.process_index() == 0  # with several hosts only process 0 writes logs and files
+    if primary:
+        write_config(run_dir, config)
+    trainer, hp, key = make_train(config), config.hyperparams(), jax.random.PRNGKey(config.run.seed)
+    checkpoints = RunCheckpoints(run_dir)
+    background = Background()
+    if primary:
+        background.submit(_import_plotting)  # while the programs compile
+    try:
+        mesh = sharding.make_mesh(devices)
+        placement = DeviceMesh(mesh) if mesh.devices.size > 1 else OneDevice()
+        if isinstance(placement, DeviceMesh) and executable_cache is not None:
+            echo(f"executable cache: not used with {mesh.devices.size} devices (one device only)")
+            executable_cache = None
+        phases = {"setup_s": time.perf_counter() - wall_start, "init_s": 0.0, "write_s": 0.0}
+        programs = compile_programs(trainer, placement, key=key, hp=hp, cache=executable_cache, echo=echo)
+        with timed(phases, "init_s"):
+            state = jax.block_until_ready(programs.init(key, hp))
+        meta: dict[str, Any] = {}
+        if resume and checkpoints.latest_step() is not None:
+            state, meta = checkpoints.restore(state)
+            state = programs.place(state)
+            echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
+        elif resume:
+            echo(f"no checkpoint in {run_dir}; starting fresh")
+        meta["compile_s"] = meta.get("compile_s", 0.0) + programs.compile_s
+        echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
+             f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; compiled in "
+             f"{programs.compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}")
+        hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard)
+        run(programs, state, hooks, config, hp=hp, meta=meta, echo=echo, max_chunks=max_chunks,
+            wall_start=wall_start, phases=phases)
+        return files.summary if files is not None else {}
+    finally:
+        background.close(check=False)  # after an error: finish what was queued; the error in flight is raised
+        checkpoints.close()
+
+
+def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bool, background: Background,
+           tensorboard) -> tuple[list[Hook], Any]:
+    """The hooks of a run in ``run_dir``, in the order they run, and the one that writes the summary."""
+    hooks: list[Hook] = [DivergenceCheck(run_dir), Evaluator()]
+    if not primary:  # another host of a multi-host run: it evaluates (its part of the program) and writes nothing
+        return hooks, None
+    files = RunFiles(run_dir, background)
+    hooks += [BestPolicy(run_dir / BEST_POLICY), CsvLog(run_dir, resume, background, tensorboard), Progress(),
+              Checkpointer(checkpoints), files]
+    return hooks, files
+
+
+def plot_curve(run_dir: Path) -> None:
+    """learning_curve.png from log.csv: training return and success rates against env steps."""
+    from matplotlib.figure import Figure  # no pyplot: a figure of its own, drawn by Agg
+
+    with open(run_dir / "log.csv") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return
+    steps = np.array([float(r["env_steps"]) for r in rows]) / 1e6
+    fig = Figure(figsize=(11, 4))
+    ax_return, ax_success = fig.subplots(1, 2)
+    ax_return.plot(steps, [float(r["episode_return"]) for r in rows])
+    ax_return.set(xlabel="env steps (millions)", ylabel="episode return (training episodes)")
+    for name, style in (("reached_rate", "-"), ("held_rate", "--")):
+        ax_success.plot(steps, [float(r[name]) for r in rows], style, label=f"train {name[:-5]}")
+    evals = [r for r in rows if r["eval_reached_rate"] != ""]
+    if evals:
+        eval_steps = np.array([float(r["env_steps"]) for r in evals]) / 1e6
+        ax_success.plot(eval_steps, [float(r["eval_reached_rate"]) for r in evals], "o-", label="eval reached")
+        ax_success.plot(eval_steps, [float(r["eval_held_rate"]) for r in evals], "s--", label="eval held")
+    ax_success.axhline(0.95, color="grey", lw=0.8)
+    ax_success.set(xlabel="env steps (millions)", ylabel="success rate at the radius", ylim=(0, 1.02))
+    ax_success.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(run_dir / "learning_curve.png", dpi=110)
+
+
+def _import_plotting() -> None:
+    """Imports matplotlib's figure and Agg canvas (about 1 s) while the programs compile, so the
+    learning curve at the end of the run costs only its drawing. A failed import is left for
+    the plot itself to report."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401
+        import matplotlib.figure  # noqa: F401
+    except ImportError:
+        pass
+
+
+__all__ = ["BEST_POLICY", "RUN_OUTPUTS", "TrainingDiverged", "clear_run", "earlier_run", "plot_curve", "run_training"]

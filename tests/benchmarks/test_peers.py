@@ -1,0 +1,94 @@
+"""benchmarks/peers.py: the table and plot from its JSON, and a CPU smoke run of the whole driver."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.helpers import ROOT
+
+
+@pytest.fixture
+def peers(monkeypatch):
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    return importlib.import_module("peers")
+
+
+def _run(peers, name, curve, **extra):
+    return {"name": name, "overrides": extra.pop("overrides", {}), "budget_s": 600.0, "card": "test card",
+            "compile_s": 12.5, "env_steps_per_s": 80_000.0, "curve": curve, **peers.summarise(curve), **extra}
+
+
+def test_summary_table_and_plot(peers, tmp_path):
+    point = lambda t, steps, reached, held: {"wall_s": t, "env_steps": steps, "reached": reached, "held": held}  # noqa: E731
+    snn = _run(peers, "snn", [point(40, 1e6, 0.8, 0.7), point(50, 2e6, 0.97, 0.96)])
+    ppo = _run(peers, "brax_ppo", [point(60, 5e6, 0.9, 0.5), point(100, 9e6, 0.96, 0.951)], overrides={"learning_rate": 3e-4})
+    sac = _run(peers, "brax_sac", [point(30, 1e5, 0.5, 0.2), point(600, 3e6, 0.93, 0.9), point(610, 3.1e6, 0.92, 0.94)])
+    assert snn["success"]["wall_s"] == 50 and ppo["success"]["wall_s"] == 100 and sac["success"] is None
+    assert sac["best"]["wall_s"] == 610  # the best lower rate (0.92 against 0.90)
+    data = {"date": "d", "card": "test card", "budget_s": 600.0, "command": "python benchmarks/peers.py", "runs": [snn, ppo, sac],
+            "sweeps": {"brax_ppo": [ppo, {"name": "brax_ppo", "overrides": {"num_envs": 1024}, "budget_s": 180.0,
+                                          "error": "exit 1 after 3s", "curve": []}]}, "sweep_budget_s": 180.0}
+    text = peers.render_markdown(data)
+    rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
+    assert "**50 s** to 0.95" in rows["snntd3_jax SAN (TD3)"] and "2.00M" in rows["snntd3_jax SAN (TD3)"]
+    assert "2.00x" in rows["Brax PPO"] and "learning_rate=0.0003" in rows["Brax PPO"]
+    assert "not in 600 s; best reached 0.920, held 0.940 at 610 s" in rows["Brax SAC"]
+    assert "failed: exit 1 after 3s" in text and "Sweep of Brax PPO, 180 s each" in text
+    peers.plot([data, data], tmp_path / "held.png")
+    # training rate between the first and last scoring, the scoring between them left out
+    curve = [{"wall_s": 10.0, "env_steps": 500, "eval_s": 1.0}, {"wall_s": 31.0, "env_steps": 2500, "eval_s": 2.0}]
+    assert peers.steady_rate(curve) == pytest.approx(2000 / 20.0) and peers.steady_rate(curve[:1]) is None
+    assert (tmp_path / "held.png").stat().st_size > 1000
+
+
+def test_usage_error_is_one_line():
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["peers.py: error: --json FILE is required (or --render FILES)"]
+
+
+def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
+    """The driver end to end on the CPU: our SAN is added as the reference, Brax SAC trains and is scored."""
+    out = tmp_path / "peers.json"
+    # The workers inherit XLA_FLAGS from conftest.py (backend optimisation off): compile is nearly
+    # all of a 1 s budget, and nothing here compares figures.
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke", "--contenders", "brax_sac", "--budget-s", "1",
+         "--json", str(out), "--markdown", str(tmp_path / "peers.md"), "--plot", str(tmp_path / "peers.png")],
+        capture_output=True, text=True, cwd=ROOT, timeout=900,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert [r["name"] for r in data["runs"]] == ["snn", "brax_sac"]
+    for run in data["runs"]:
+        assert run["curve"], run["name"]
+        assert run["eval_seed"] == data["runs"][0]["eval_seed"] and run["eval_episodes"] == peers.SMOKE["eval_episodes"]
+        assert all(0 <= p["held"] <= p["reached"] <= 1 for p in run["curve"])  # held implies reached
+        assert run["curve"][-1]["env_steps"] > 0 and run["compile_s"] > 0 and run["card"]
+    assert "Brax SAC" in (tmp_path / "peers.md").read_text() and (tmp_path / "peers.png").is_file()
+
+
+def test_our_contenders_take_train_options_and_brax_keeps_its_own(peers, monkeypatch, tmp_path):
+    assert peers.ours_overrides("--num-envs 1024 --n-step 3 --triton-gemm false") == {
+        "num_envs": 1024, "n_step": 3, "triton_gemm": False}
+    for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "invalid int"),
+                      ("--actor mlp", "the actor is the contender's"), ("--num-envs 0", "num_envs")):
+        with pytest.raises(peers.PeersError, match=says):
+            peers.ours_overrides(bad)
+    seen = {}
+
+    def fake_contender(name, overrides, budget_s, *rest):  # records what each contender would have run with
+        seen[name] = overrides
+        return {"name": name, "overrides": overrides, "budget_s": budget_s, "error": "not run here", "curve": []}
+
+    monkeypatch.setattr(peers, "_run_contender", fake_contender)
+    args = peers.build_parser().parse_args(["--contenders", "snn", "mlp", "brax_ppo", "--ours-options", "--n-step 3",
+                                            "--json", str(tmp_path / "p.json"), "--budget-s", "1"])
+    peers.drive(args)
+    assert seen == {"snn": {"n_step": 3}, "mlp": {"n_step": 3}, "brax_ppo": {}}

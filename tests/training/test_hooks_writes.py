@@ -1,0 +1,71 @@
+"""The run loop's background writes and its account of the wall clock."""
+
+import threading
+import time
+
+import pytest
+
+from tests.helpers import tiny_config
+from snntd3_jax.training.hooks import Background
+from snntd3_jax.training.run_dir import run_training
+
+
+def test_a_failed_background_write_raises_on_the_loops_thread():
+    background = Background()
+    background.submit(lambda: 1 / 0)
+    time.sleep(0.05)
+    with pytest.raises(ZeroDivisionError):
+        background.submit(lambda: None)  # the next submit reports the earlier failure
+    background = Background()
+    background.submit(lambda: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        background.close()  # or closing does, after waiting for it
+
+
+def test_writes_run_in_order_off_the_callers_thread():
+    background = Background()
+    seen = []
+    for i in range(20):
+        background.submit(lambda i=i: seen.append((i, threading.current_thread() is threading.main_thread())))
+    background.close()
+    assert seen == [(i, False) for i in range(20)]
+
+
+def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_clock(tmp_path):
+    """A TensorBoard writer that takes a second to open (torch's import) does not hold up training
+    and gets every row; setup, compile, init, training, evaluation and writes are disjoint parts
+    of the run's wall clock."""
+    written, opened_on = [], []
+
+    class SlowWriter:
+        def __init__(self, path):
+            time.sleep(1.0)
+            opened_on.append(threading.current_thread() is threading.main_thread())
+
+        def add_scalar(self, key, value, step):
+            written.append((key, step))
+
+        def close(self):
+            written.append(("closed", -1))
+
+    config = tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 2)
+    summary = run_training(config, tmp_path / "run", echo=lambda s: None, tensorboard=SlowWriter)
+    assert opened_on == [False]
+    steps = sorted({step for key, step in written if key == "held_rate"})
+    assert len(steps) == summary["chunks"] and written[-1] == ("closed", -1)
+    parts = ("setup_s", "compile_s", "init_s", "train_s", "eval_s", "write_s")
+    assert all(summary[name] > 0 for name in parts)
+    assert sum(summary[name] for name in parts) <= summary["wall_s"] + 0.05
+    assert summary["write_s"] > 0.01  # the checkpoint and the policies, at least
+
+
+@pytest.mark.parametrize("every_s, saved", [(1e9, [3]), (1e-9, [1, 2, 3])])
+def test_checkpoints_follow_the_wall_clock(tmp_path, every_s, saved):
+    """With checkpoint_every 0, a checkpoint is due once checkpoint_every_s has passed since the
+    last one; the last chunk's is always written."""
+    from snntd3_jax.checkpoints import RunCheckpoints
+
+    config = tiny_config(checkpoint_every=0, checkpoint_every_s=every_s, total_steps=48)  # 3 chunks
+    summary = run_training(config, tmp_path / "run", echo=lambda s: None)
+    assert summary["chunks"] == 3
+    assert RunCheckpoints(tmp_path / "run", read_only=True).manager.all_steps() == saved

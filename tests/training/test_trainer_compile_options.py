@@ -1,0 +1,121 @@
+"""The compile-time options trace the same computation: scan and unrolled loops agree."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from snntd3_jax.learner.buffer import Transition, buffer_add, buffer_init
+from snntd3_jax.config import TrainConfig
+from snntd3_jax.learner.networks import SpikingActor, TwinCritic, make_actor
+from snntd3_jax.learner.spiking import NeuronParams
+from snntd3_jax.learner.td3 import TD3
+
+NEURON = NeuronParams(jnp.float32(1.0), jnp.float32(100.0), jnp.float32(1.0))
+
+
+def filled_buffer(n=256):
+    k = jax.random.split(jax.random.PRNGKey(0), 4)
+    batch = Transition(obs=jax.random.normal(k[0], (n, 18)), action=jax.random.uniform(k[1], (n, 3), minval=-1, maxval=1),
+                       reward=jax.random.normal(k[2], (n,)), next_obs=jax.random.normal(k[3], (n, 18)), terminal=jnp.zeros(n))
+    return buffer_add(buffer_init(n, 18, 3), batch)
+
+
+@pytest.mark.parametrize("actor", ["snn", "mlp"])
+def test_scanned_critic_updates_equal_the_unrolled_ones(actor):
+    buffer = filled_buffer()
+    hp = TrainConfig.of(actor_lr=3e-3, critic_lr=3e-3).hyperparams()
+    results = {}
+    for loop in ("unroll", "scan"):
+        td3 = TD3(make_actor(actor, hidden=16, timesteps=2), TwinCritic(16), policy_delay=3, batch_size=32, delay_loop=loop)
+        state = td3.init(jax.random.PRNGKey(1), 18, 3)
+        update = jax.jit(lambda s, k: td3.update(s, buffer, k, hp, 3))  # one block: three critic updates, then the actor's
+        for i in range(3):
+            state, info = update(state, jax.random.PRNGKey(10 + i))
+        results[loop] = (state, info)
+    (a, info_a), (b, info_b) = results["unroll"], results["scan"]
+    assert int(a.critic_updates) == int(b.critic_updates) == 9
+    for x, y in zip(jax.tree.leaves((a.actor_params, a.critic_params, a.target_critic_params)),
+                    jax.tree.leaves((b.actor_params, b.critic_params, b.target_critic_params))):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(info_a.critic_loss), float(info_b.critic_loss), rtol=1e-5)
+    # the trained parameters moved: equality is not that of two untouched states
+    fresh = results["unroll"][0].replace(critic_params=TD3(make_actor(actor, 16, 2), TwinCritic(16), 3, 32).init(
+        jax.random.PRNGKey(1), 18, 3).critic_params)
+    assert not np.allclose(jax.tree.leaves(fresh.critic_params)[0], jax.tree.leaves(a.critic_params)[0])
+
+
+def test_scanned_time_loop_equals_the_unrolled_one_and_is_a_loop():
+    obs = jax.random.normal(jax.random.PRNGKey(2), (16, 18))
+    unrolled, scanned = SpikingActor(hidden=32, timesteps=5), SpikingActor(hidden=32, timesteps=5, time_loop="scan")
+    params = jax.tree.map(lambda p: 3.0 * p, unrolled.init(jax.random.PRNGKey(3), obs, NEURON))  # spiking at a useful rate
+    a, aux_a = unrolled.apply(params, obs, NEURON, return_spikes=True)
+    b, aux_b = scanned.apply(params, obs, NEURON, return_spikes=True)
+    np.testing.assert_array_equal(np.asarray(aux_a["spikes2"]), np.asarray(aux_b["spikes2"]))
+    np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-6)
+    assert 0 < float(aux_a["spikes1"].mean()) < 1
+    grads = [jax.grad(lambda p, m=m: jnp.sum(m.apply(p, obs, NEURON)))(params) for m in (unrolled, scanned)]
+    for x, y in zip(jax.tree.leaves(grads[0]), jax.tree.leaves(grads[1])):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+    text = {m.time_loop: jax.jit(lambda p, m=m: m.apply(p, obs, NEURON)).lower(params).as_text() for m in (unrolled, scanned)}
+    assert "while" in text["scan"] and "while" not in text["unroll"]
+
+
+def test_loop_options_are_checked():
+    with pytest.raises(ValueError, match="delay_loop"):
+        TrainConfig.of(delay_loop="rolled")
+    with pytest.raises(ValueError, match="time_loop"):
+        TrainConfig().replace(time_loop="fori")
+    with pytest.raises(ValueError, match="delay_loop"):
+        TD3(make_actor("mlp", 8), TwinCritic(8), 2, 8, delay_loop="while")
+
+
+def test_shared_env_step_gives_the_same_chunk():
+    import sys
+    from pathlib import Path
+    from tests.helpers import tiny_config
+
+    from snntd3_jax.training.trainer import SharedStepEnv, make_train
+
+    results = []
+    for shared in (False, True):
+        config = tiny_config(share_env_step=shared, iters_per_chunk=6)
+        trainer = make_train(config)
+        assert isinstance(trainer.env, SharedStepEnv) == shared
+        hp = config.hyperparams()
+        state = jax.jit(trainer.init)(jax.random.PRNGKey(0), hp)
+        state, metrics = jax.jit(trainer.chunk)(state, hp)
+        evaluation = jax.jit(lambda p: trainer.evaluate(p, jax.random.PRNGKey(1), hp))(state.learner.actor_params)
+        results.append((state, metrics, evaluation))
+    (a, ma, ea), (b, mb, eb) = results
+    assert trainer.env.episode_length == 20  # attributes pass through to the wrapped env
+    np.testing.assert_allclose(np.asarray(a.env_state.obs), np.asarray(b.env_state.obs), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(a.buffer.data.reward), np.asarray(b.buffer.data.reward), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(float(ma.critic_loss), float(mb.critic_loss), rtol=1e-5)
+    np.testing.assert_allclose(np.asarray(ea.final_distance), np.asarray(eb.final_distance), rtol=1e-5, atol=1e-7)
+    assert float(ma.critic_loss) > 0  # the learner ran in the chunk
+
+
+def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch):
+    import os
+    import subprocess
+    import sys
+
+    from snntd3_jax.training import runtime
+
+    code = ("import os, jax; from snntd3_jax import runtime; runtime.configure(triton_gemm=False, compilation_cache=False); "
+            "jax.devices(); print(os.environ['XLA_FLAGS'])")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [runtime.TRITON_GEMM_OFF]
+    # here the backend has started without the flag: too late, and said in one line
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0")
+    with pytest.raises(ValueError, match="before JAX starts"):
+        runtime.set_triton_gemm(False)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_triton_gemm=true")  # the user's own choice is kept
+    runtime.set_triton_gemm(False)
+    assert os.environ["XLA_FLAGS"] == "--xla_gpu_enable_triton_gemm=true"
+    runtime.set_triton_gemm(True)  # the default changes nothing
