@@ -15,7 +15,7 @@ sensor evaluation unless built with ``sensors=True``; ``data.sensordata`` then s
 
 Moving targets (``target_motion``): ``"fixed"`` keeps one target per episode (the paper's
 task). ``"jumps"`` holds each target for a random number of steps (uniform in
-``hold_steps``), then jumps to a fresh target from ``task.target_from_uniform``. ``"glides"``
+``dwell_steps``), then jumps to a fresh target from ``task.target_from_uniform``. ``"glides"``
 holds likewise, then moves the target from where it is to a fresh one along a minimum-jerk
 path, s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash and Hogan 1985, as the synthetic IMU
 reaches of ``snntd3_jax.imu.synthetic``), over a random number of steps (uniform in
@@ -149,15 +149,15 @@ class Reacher3D:
         success_radius: float = task.SUCCESS_RADIUS,
         sensors: bool = False,
         target_motion: str = "fixed",
-        hold_steps: tuple[int, int] = (100, 200),
+        dwell_steps: tuple[int, int] = (100, 200),
         glide_steps: tuple[int, int] = (80, 150),
         target_elevation: str = "volume",
         start_poses: str = "task",
         unrolled_linalg: bool = True,
     ):
-        """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``hold_steps``
-        and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of a hold
-        before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
+        """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``dwell_steps``
+        and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of the target's
+        dwell before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
         how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``);
         ``start_poses``: "task" (the task's start poses), "wide" (``task.wide_start_qpos_from_uniform``)
         or "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
@@ -176,14 +176,14 @@ class Reacher3D:
             raise ValueError(f"target_elevation must be one of {', '.join(task.TARGET_ELEVATIONS)}, got {target_elevation!r}")
         if start_poses not in task.START_POSES:
             raise ValueError(f"start_poses must be one of {', '.join(task.START_POSES)}, got {start_poses!r}")
-        for name, (low, high) in (("hold_steps", hold_steps), ("glide_steps", glide_steps)):
+        for name, (low, high) in (("dwell_steps", dwell_steps), ("glide_steps", glide_steps)):
             if not 1 <= int(low) <= int(high):
                 raise ValueError(f"{name} must be (low, high) with 1 <= low <= high, got {(low, high)}")
         self.target_motion = target_motion
         self.target_elevation = target_elevation
         self.start_poses = start_poses
         self.unrolled_linalg = bool(unrolled_linalg)
-        self.hold_steps = (int(hold_steps[0]), int(hold_steps[1]))
+        self.dwell_steps = (int(dwell_steps[0]), int(dwell_steps[1]))
         self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
         if not sensors:
@@ -240,7 +240,7 @@ class Reacher3D:
         """Holding at ``target``: a fresh goal and a fresh hold."""
         k_goal, k_hold = jax.random.split(key)
         goal = task.target_from_uniform(jax.random.uniform(k_goal, (3,)), jnp, self.target_elevation).astype(jnp.float32)
-        hold = jax.random.randint(k_hold, (), self.hold_steps[0], self.hold_steps[1] + 1, jnp.int32)
+        hold = jax.random.randint(k_hold, (), self.dwell_steps[0], self.dwell_steps[1] + 1, jnp.int32)
         return motion.replace(goal=goal, start=target, hold_left=hold, glide_steps=jnp.zeros((), jnp.int32),
                               glide_t=jnp.zeros((), jnp.int32))
 

@@ -1,8 +1,8 @@
 """Readers and writers for IMU files: Myo CSV exports in their usual variants, a plain SI CSV, BROAD HDF5.
 
-What common Myo recorders write (the SPEC's layout first):
+What common Myo recorders write (docs/imu_formats.md has each with an example):
 
-- the SPEC's Myo CSV, header ``index,timestamp,orientation_x,orientation_y,orientation_z,
+- the Myo CSV of the common recorders, header ``index,timestamp,orientation_x,orientation_y,orientation_z,
   orientation_w,gyroscope_x,gyroscope_y,gyroscope_z,acceleration_x,acceleration_y,
   acceleration_z``: timestamp in microseconds, gyroscope in deg/s, acceleration in g (the
   units of the Myo SDK's ``onGyroscopeData``/``onAccelerometerData`` callbacks, whose

@@ -23,7 +23,8 @@ import jax
 import jax.numpy as jnp
 
 from snntd3_jax.learner import normalization
-from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire, two_neuron_encode
+from snntd3_jax.learner.encoding import two_neuron_encode
+from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire
 
 
 def _normalized_input(module: nn.Module, obs: jax.Array) -> jax.Array:

@@ -1,4 +1,4 @@
-"""Spiking primitives: the two-neuron encoder, the surrogate spike and integrate-and-fire dynamics.
+"""Spiking primitives: the surrogate spike and integrate-and-fire dynamics (the encoder: encoding.py).
 
 The spike is a Heaviside step forward and, backward, the fast-sigmoid (SuperSpike) derivative
 ``1 / (beta * |v - threshold| + 1)^2`` (Zenke & Ganguli, Neural Computation 2018), through
@@ -26,11 +26,6 @@ class NeuronParams:
     @classmethod
     def default(cls) -> "NeuronParams":
         return cls(threshold=jnp.float32(1.0), surrogate_beta=jnp.float32(100.0), leak=jnp.float32(1.0))
-
-
-def two_neuron_encode(state: jax.Array) -> jax.Array:
-    """Each value s becomes (max(s, 0), max(-s, 0)): (..., n) -> (..., 2n), positives first."""
-    return jnp.concatenate([jnp.maximum(state, 0.0), jnp.maximum(-state, 0.0)], axis=-1)
 
 
 @jax.custom_vjp

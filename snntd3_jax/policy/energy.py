@@ -86,7 +86,7 @@ def energy_report(policy, observations: np.ndarray) -> dict:
     ``observations`` (N). For the MLP actor: its dense figures only (macs_per_action,
     acs_per_action = 0, energy_pj_per_action).
     """
-    from snntd3_jax.policy.nir_runner import two_neuron_encode
+    from snntd3_jax.learner.encoding import two_neuron_encode
 
     obs = np.asarray(observations, np.float32)
     if obs.ndim == 1:

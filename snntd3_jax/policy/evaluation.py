@@ -1,4 +1,4 @@
-"""Deterministic evaluation of a policy on fresh random targets (SPEC section 2).
+"""Deterministic evaluation of a policy on fresh random targets (the task's rates: docs/task.md).
 
 Two rates: **reached** (fingertip within the success radius at some step of the episode) and
 **held** (within it over the last 50 steps of the 500-step episode).

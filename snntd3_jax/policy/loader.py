@@ -20,6 +20,7 @@ from snntd3_jax.checkpoints import RunCheckpoints, read_config
 from snntd3_jax.config import TrainConfig
 from snntd3_jax.files import CheckpointError
 from snntd3_jax.learner import normalization
+from snntd3_jax.learner.encoding import two_neuron_encode
 from snntd3_jax.learner.networks import make_actor
 from snntd3_jax.learner.spiking import NeuronParams
 from snntd3_jax.policy.files import read_policy_meta, restore_policy_params
@@ -77,7 +78,7 @@ def numpy_forward(config: TrainConfig, params) -> Callable[[np.ndarray], np.ndar
         obs = np.asarray(obs, np.float32)
         if stats is not None:
             obs = np.clip((obs - norm_mean) / norm_std, -normalization.CLIP, normalization.CLIP)
-        return np.concatenate([np.maximum(obs, 0), np.maximum(-obs, 0)], axis=-1)
+        return two_neuron_encode(obs)
 
     def if_step(membrane, current):
         membrane = leak * membrane + current if leaky else membrane + current

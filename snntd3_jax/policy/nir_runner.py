@@ -28,6 +28,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from snntd3_jax.learner.encoding import two_neuron_encode
+
 
 class NIRRunnerError(ValueError):
     """A graph that this simulator cannot run; the message is one line."""
@@ -159,10 +161,9 @@ def simulate(
     return {name: np.stack(trace) for name, trace in traces.items()}
 
 
-def two_neuron_encode(obs: np.ndarray) -> np.ndarray:
-    """(..., n) -> (..., 2n): (max(s, 0), max(-s, 0)), positives first, float32."""
-    obs = _f32(obs)
-    return np.concatenate([np.maximum(obs, 0), np.maximum(-obs, 0)], axis=-1)
+def encode_f32(obs: np.ndarray) -> np.ndarray:
+    """(..., n) -> (..., 2n) float32: the SAN's two-neuron encoding of ``obs``."""
+    return two_neuron_encode(_f32(obs))
 
 
 def nir_policy(graph, timesteps: int | None = None) -> Callable[[np.ndarray], np.ndarray]:
@@ -180,7 +181,7 @@ def nir_policy(graph, timesteps: int | None = None) -> Callable[[np.ndarray], np
     output = next(iter(graph.outputs))
 
     def policy(obs):
-        membrane = simulate(graph, two_neuron_encode(obs), steps, dt)[output][-1]
+        membrane = simulate(graph, encode_f32(obs), steps, dt)[output][-1]
         return np.tanh(membrane / np.float32(steps))
 
     return policy

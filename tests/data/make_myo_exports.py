@@ -2,7 +2,7 @@
 
 One synthetic 2 s forearm stream (0.3 s still, a 0.7 s reach, a 1 s hold; gyroscope noise
 3 deg/s, so there is no 1 s rest) written the ways common Myo recorders write it (see the
-docstring of ``snntd3_jax.imu.io``): the SPEC's CSV, a Myo Data Capture set, a raw-integer
+docstring of ``snntd3_jax.imu.io``): the common recorders' Myo CSV, a Myo Data Capture set, a raw-integer
 myo-raw style log, and a pyomyo-style CSV as a European spreadsheet saves it (semicolons,
 decimal commas, BOM, CRLF, milliseconds). The device quaternion is given in a world frame of
 its own (turned 70 degrees from the earth frame), as an armband's is.

@@ -63,7 +63,7 @@ def test_fixed_target_is_constant_within_an_episode():
 
 
 def test_jumps_change_the_target_inside_the_shell():
-    env = Reacher3D(episode_length=STEPS + 10, target_motion="jumps", hold_steps=(20, 40))
+    env = Reacher3D(episode_length=STEPS + 10, target_motion="jumps", dwell_steps=(20, 40))
     reset_target = np.asarray(jax.jit(env.reset)(jax.random.PRNGKey(0)).target)
     _, (targets, mocap, steps, _, obs) = _targets(env)
     assert (steps == np.arange(1, STEPS + 1)).all()  # one episode, no reset
@@ -81,7 +81,7 @@ def test_jumps_change_the_target_inside_the_shell():
 
 
 def test_glides_move_smoothly_to_the_drawn_goal():
-    env = Reacher3D(episode_length=400, target_motion="glides", hold_steps=(10, 20), glide_steps=(30, 40))
+    env = Reacher3D(episode_length=400, target_motion="glides", dwell_steps=(10, 20), glide_steps=(30, 40))
     _, (targets, mocap, steps, motion, _) = _targets(env, seed=1, steps=300)
     np.testing.assert_allclose(mocap, targets, atol=0)
     assert _in_shell(motion.goal)
@@ -120,7 +120,7 @@ def test_minimum_jerk_has_zero_velocity_and_acceleration_at_the_ends():
 
 
 def test_moving_targets_reset_and_vmap():
-    env = Reacher3D(episode_length=30, target_motion="glides", hold_steps=(5, 10), glide_steps=(10, 15))
+    env = Reacher3D(episode_length=30, target_motion="glides", dwell_steps=(5, 10), glide_steps=(10, 15))
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(5), 3))
     step = jax.jit(jax.vmap(env.step))
     for _ in range(31):

@@ -211,7 +211,7 @@ def test_units_are_detected_reported_and_can_be_forced(tmp_path):
 def test_timestamps_in_another_unit(myo_lines, tmp_path):
     lines = [myo_lines[0]] + [
         set_field(line, "timestamp", str(int(field(line, "timestamp")) // 1000)) for line in myo_lines[1:]
-    ]  # milliseconds where the SPEC has microseconds
+    ]  # milliseconds where the Myo CSV has microseconds
     path = write(tmp_path, lines)
     rec = load_recording(path)
     assert rec.rate_hz == 50.0 and "time ms (detected, 50 Hz)" in rec.layout

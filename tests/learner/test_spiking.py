@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire, spike, surrogate_derivative, two_neuron_encode
+from snntd3_jax.learner.encoding import two_neuron_encode
+from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire, spike, surrogate_derivative
 
 
 def neuron(threshold=1.0, beta=100.0, leak=1.0):
@@ -52,3 +53,7 @@ def test_surrogate_gradient_equals_its_formula():
 def test_two_neuron_encoder():
     s = jnp.array([[1.5, -2.0, 0.0]])
     np.testing.assert_array_equal(two_neuron_encode(s), [[1.5, 0.0, 0.0, 0.0, 2.0, 0.0]])
+    # the one encoder serves numpy arrays too (the policy tools), with the same values and dtype
+    host = two_neuron_encode(np.asarray(s))
+    assert isinstance(host, np.ndarray) and host.dtype == np.asarray(s).dtype
+    np.testing.assert_array_equal(host, np.asarray(two_neuron_encode(s)))

@@ -11,7 +11,8 @@ nir = pytest.importorskip("nir")
 
 from snntd3_jax.config import TrainConfig  # noqa: E402
 from snntd3_jax.policy.nir import ExportError, export_nir, main, san_to_nir  # noqa: E402
-from snntd3_jax.policy.nir_runner import NIRRunnerError, nir_policy, simulate, two_neuron_encode  # noqa: E402
+from snntd3_jax.learner.encoding import two_neuron_encode  # noqa: E402
+from snntd3_jax.policy.nir_runner import NIRRunnerError, nir_policy, simulate  # noqa: E402
 from snntd3_jax.policy.loader import Policy  # noqa: E402
 
 HIDDEN, T = 64, 5
