@@ -1,0 +1,79 @@
+"""The config by section: roles, flat names, the JSON formats old and new, presets."""
+
+import dataclasses
+import json
+
+import pytest
+
+from snntd3_jax.checkpoints import read_config
+from snntd3_jax.config import HOST, PRESETS, SECTIONS, STATIC, TRACED, HyperParams, TrainConfig
+from tests.helpers import DATA
+
+
+def test_every_field_lives_in_one_section_with_one_role():
+    names = [f.name for cls in SECTIONS.values() for f in dataclasses.fields(cls)]
+    assert len(names) == len(set(names)), "a flat name must name one field"
+    assert {cls.ROLE for cls in SECTIONS.values()} == {STATIC, TRACED, HOST}
+    # the traced section is exactly what the programs take as arrays
+    assert [f.name for f in dataclasses.fields(SECTIONS["hyper"])] == [f.name for f in dataclasses.fields(HyperParams)]
+    assert TrainConfig().fields_with_role(HOST)["seed"] == 0 and "num_envs" in TrainConfig().fields_with_role(STATIC)
+
+
+def test_flat_names_reach_their_sections():
+    config = TrainConfig.of(num_envs=1024, n_step=3, actor_lr=3e-4, seed=7, triton_gemm=False)
+    assert (config.env.num_envs, config.td3.n_step, config.hyper.actor_lr, config.run.seed) == (1024, 3, 3e-4, 7)
+    assert config.program.triton_gemm is False
+    assert config.replace(seed=8).run.seed == 8 and config.run.seed == 7  # frozen: replace makes a new one
+    assert TrainConfig.from_flat(config.flat()) == config
+    with pytest.raises(ValueError, match="unknown config fields: learning_rate"):
+        TrainConfig.of(learning_rate=1.0)
+
+
+def test_the_json_round_trip_and_the_flat_format_of_earlier_runs():
+    config = TrainConfig.of(**PRESETS["fast"], seed=3)
+    assert TrainConfig.from_dict(json.loads(config.to_json())) == config
+    # config.json as runs and policies wrote it before the sections (a stored file of that format)
+    old = read_config(DATA / "config_flat_v1.json")
+    flat = json.loads((DATA / "config_flat_v1.json").read_text())
+    assert old.flat() == flat and old == config.replace(seed=0, iters_per_chunk=250)  # the stored file kept 250
+
+
+@pytest.mark.parametrize("values, message", [
+    ({"format": "snntd3_jax-config", "version": 9}, "version 9"),
+    ({"format": "snntd3_jax-config", "version": 2, "env": {"hidden": 3}}, "unknown fields in config section 'env': hidden"),
+    ({"format": "snntd3_jax-config", "version": 2, "motor": {}}, "unknown config sections: motor"),
+    ({"format": "snntd3_jax-config", "version": 2, "env": []}, "must be an object"),
+])
+def test_malformed_configs_are_one_line_errors(values, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig.from_dict(values)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("num_envs", 0, "num_envs must be >= 1"), ("gamma", 1.0, "gamma must be in"), ("tau", float("nan"), "finite"),
+    ("critic_lr", -1e-3, "critic_lr must be > 0"), ("actor", "rnn", "actor must be one of snn, mlp"),
+    ("critic_layer_norm", "yes", "true or false"), ("hidden", 2.5, "whole number"), ("stop_success", 1.5, "at most 1"),
+    ("updates_per_iter", 3, "multiple of policy_delay"),
+])
+def test_each_section_checks_its_fields(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        TrainConfig.of(**{field: value})
+
+
+def test_the_fast_preset_is_the_recipe_and_options_beside_it_win():
+    from snntd3_jax.cli.train import build_parser, config_from_args
+
+    config = config_from_args(build_parser().parse_args(["--preset", "fast", "--num-envs", "256"]))
+    assert config.env.num_envs == 256 and config.td3.n_step == 3 and config.program.triton_gemm is False
+    assert config.run.stop_confirm and config.run.stop_success == 0.96
+    assert config_from_args(build_parser().parse_args([])) == TrainConfig()
+
+
+def test_help_groups_the_options_by_section():
+    from snntd3_jax.cli.train import SECTION_TITLES, build_parser
+
+    parser = build_parser()
+    titles = [g.title for g in parser._action_groups]
+    for name, cls in SECTIONS.items():
+        group = parser._action_groups[titles.index(SECTION_TITLES[name])]
+        assert {a.dest for a in group._group_actions} == {f.name for f in dataclasses.fields(cls)}
