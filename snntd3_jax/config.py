@@ -402,6 +402,12 @@ class TrainConfig:
         """``{field name: value}`` of the sections with ``role``."""
         return {k: v for s, c in SECTIONS.items() if c.ROLE == role for k, v in dataclasses.asdict(getattr(self, s)).items()}
 
+    def program_identity(self) -> "TrainConfig":
+        """This config with its traced and host sections at their defaults: two configs equal here
+        compile to the same programs (the traced values are arguments, the host ones unread)."""
+        defaults = TrainConfig()
+        return dataclasses.replace(self, hyper=defaults.hyper, run=defaults.run)
+
     # -- derived values ----------------------------------------------------------------
     @property
     def buffer_capacity(self) -> int:

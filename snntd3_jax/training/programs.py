@@ -12,12 +12,17 @@ The placement says where the state lives:
   hyperparameters stacked), optionally one member per device of a mesh.
 
 Each program's XLA compile starts in a thread as soon as it is lowered (chunk first, the
-longest), so the next one is traced while the first compiles; XLA releases the GIL.
+longest), so the next one is traced while the first compiles; XLA releases the GIL. A process
+keeps what it compiled: a second ``compile_programs`` for a config that differs only in traced
+or host fields (``TrainConfig.program_identity``), the same placement and the same JAX settings
+returns the programs compiled first, with ``reused`` set (a notebook's second run, a benchmark's
+second seed, the tests' many tiny runs).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Callable
@@ -71,7 +76,8 @@ class Programs:
     evaluate: Callable[..., Any]
     compile_s: float
     state_shardings: Any = None  # DeviceMesh: where each leaf of the state lives
-    from_cache: bool = False
+    from_cache: bool = False  # loaded from the executable cache on disk
+    reused: bool = False  # compiled earlier in this process
 
     def place(self, state):
         """A state (e.g. restored on the host) placed where ``chunk`` expects it."""
@@ -88,11 +94,34 @@ def compile_programs(trainer: Trainer, placement: Placement = OneDevice(), *, ke
     ``SweepMembers``). ``cache`` (an ``exec_cache.ExecutableCache``) serves ``OneDevice``
     programs from disk when it has all three and stores them when it has not.
     """
+    identity = _identity(trainer, placement)
+    if identity is not None and identity in _COMPILED:
+        return dataclasses.replace(_COMPILED[identity], compile_s=0.0, from_cache=False, reused=True)
     if isinstance(placement, SweepMembers):
-        return _members(trainer, placement, key, hp)
-    if isinstance(placement, DeviceMesh):
-        return _mesh(trainer, placement, key, hp)
-    return _one_device(trainer, placement, key, hp, cache, echo)
+        programs = _members(trainer, placement, key, hp)
+    elif isinstance(placement, DeviceMesh):
+        programs = _mesh(trainer, placement, key, hp)
+    else:
+        programs = _one_device(trainer, placement, key, hp, cache, echo)
+    if identity is not None:
+        _COMPILED[identity] = programs
+    return programs
+
+
+_COMPILED: dict[tuple, Programs] = {}  # what this process compiled, by what the programs depend on
+
+
+def forget_compiled() -> None:
+    """Drops the programs this process kept, so that the next ``compile_programs`` compiles anew."""
+    _COMPILED.clear()
+
+
+def _identity(trainer: Trainer, placement: Placement) -> tuple | None:
+    """What the programs depend on, or None when that cannot be told (a trainer given its own env)."""
+    if trainer.given_env is not None or trainer.td3.batch_sharding is not None:
+        return None
+    return (trainer.config.program_identity(), placement, jax.default_backend(),
+            str(jax.config.jax_default_matmul_precision), os.environ.get("XLA_FLAGS", ""))
 
 
 def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
@@ -179,4 +208,5 @@ def compile_concurrently(programs: dict[str, tuple[Any, tuple]]) -> tuple[dict[s
     return compiled, time.perf_counter() - start
 
 
-__all__ = ["DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs"]
+__all__ = ["DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs",
+           "forget_compiled"]

@@ -132,9 +132,11 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         elif resume:
             echo(f"no checkpoint in {run_dir}; starting fresh")
         meta["compile_s"] = meta.get("compile_s", 0.0) + programs.compile_s
+        compiled = "reused the programs compiled earlier in this process" if programs.reused else \
+            f"compiled in {programs.compile_s:.1f}s"
         echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
-             f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; compiled in "
-             f"{programs.compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}")
+             f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; {compiled} "
+             f"on {mesh.devices.size} x {jax.devices()[0].device_kind}")
         hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard)
         run(programs, state, hooks, config, hp=hp, meta=meta, echo=echo, max_chunks=max_chunks,
             wall_start=wall_start, phases=phases)
@@ -147,12 +149,11 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
 def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bool, background: Background,
            tensorboard) -> tuple[list[Hook], Any]:
     """The hooks of a run in ``run_dir``, in the order they run, and the one that writes the summary."""
-    hooks: list[Hook] = [DivergenceCheck(run_dir), Evaluator()]
-    if not primary:  # another host of a multi-host run: it evaluates (its part of the program) and writes nothing
-        return hooks, None
+    if not primary:  # another host of a multi-host run: its part of every program and of orbax's collective saves
+        return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
     files = RunFiles(run_dir, background)
-    hooks += [BestPolicy(run_dir / BEST_POLICY), CsvLog(run_dir, resume, background, tensorboard), Progress(),
-              Checkpointer(checkpoints), files]
+    hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
+             CsvLog(run_dir, resume, background, tensorboard), Progress(), Checkpointer(checkpoints), files]
     return hooks, files
 
 

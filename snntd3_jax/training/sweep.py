@@ -110,12 +110,6 @@ def member_keys(configs: list[TrainConfig]) -> jax.Array:
     return jnp.stack([jax.random.PRNGKey(c.run.seed) for c in configs])
 
 
-def program_part(config: TrainConfig) -> TrainConfig:
-    """The config with every vmapped field reset, so that members that share a program compare equal."""
-    defaults = TrainConfig()
-    return dataclasses.replace(config, hyper=defaults.hyper, run=dataclasses.replace(config.run, seed=defaults.run.seed))
-
-
 def memory_bytes(programs: Programs, keys: jax.Array, hp: HyperParams) -> int:
     """Device bytes a group needs: its state plus the largest temporaries, from XLA."""
     state = jax.eval_shape(jax.vmap(programs.trainer.init), keys, hp)
@@ -202,7 +196,7 @@ def _compile_groups(configs: list[TrainConfig], echo) -> list[tuple[Programs, li
     """The members grouped by program, each group compiled, with a check that it fits the device."""
     groups: dict[TrainConfig, list[TrainConfig]] = {}
     for config in configs:
-        groups.setdefault(program_part(config), []).append(config)
+        groups.setdefault(config.program_identity(), []).append(config)  # members differ in traced fields and seeds alone
     available, compiled = device_memory_bytes(), []
     for group in groups.values():
         keys, hp = member_keys(group), stack_hyperparams(group)
@@ -318,5 +312,4 @@ def _plot(rows, sweep, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-__all__ = ["SweepError", "SweepResult", "key_role", "member_keys", "members", "parse_sweep", "program_part",
-           "run_sweep", "stack_hyperparams", "summary_table"]
+__all__ = ["SweepError", "SweepResult", "key_role", "member_keys", "members", "parse_sweep", "run_sweep", "stack_hyperparams", "summary_table"]

@@ -7,6 +7,7 @@ import pytest
 
 from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import Background
+from snntd3_jax.training.programs import forget_compiled
 from snntd3_jax.training.run_dir import run_training
 
 
@@ -49,6 +50,7 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
             written.append(("closed", -1))
 
     config = tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 2)
+    forget_compiled()  # compile here: the compile is one of the parts accounted for
     summary = run_training(config, tmp_path / "run", echo=lambda s: None, tensorboard=SlowWriter)
     assert opened_on == [False]
     steps = sorted({step for key, step in written if key == "held_rate"})

@@ -10,7 +10,7 @@ import pytest
 from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import EVAL_SEED_OFFSET
 from snntd3_jax.policy.loader import load_policy
-from snntd3_jax.training.sweep import SweepError, program_part, members, parse_sweep, run_sweep
+from snntd3_jax.training.sweep import SweepError, members, parse_sweep, run_sweep
 from snntd3_jax.training.trainer import make_train
 
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
@@ -66,4 +66,4 @@ def test_sweep_spec_errors():
 
 def test_shape_keys_split_into_groups():
     configs = members(tiny_config(), parse_sweep("hidden=8,16 seed=0,1"))
-    assert len({program_part(c) for c in configs}) == 2
+    assert len({c.program_identity() for c in configs}) == 2
