@@ -116,6 +116,7 @@ def _check_training(make_policy, params, progress, obs_size=18):
     assert action.shape == (4, 3) and np.all(np.isfinite(np.asarray(action)))
 
 
+@pytest.mark.slow
 def test_brax_ppo_trains_and_evaluates_through_the_adapter():
     from brax.training.agents.ppo import train as ppo
 
@@ -132,6 +133,7 @@ def test_brax_ppo_trains_and_evaluates_through_the_adapter():
     assert seen[0] == 0 and seen[-1] >= 480
 
 
+@pytest.mark.slow
 def test_brax_sac_trains_and_evaluates_through_the_adapter():
     from brax.training.agents.sac import networks as sac_networks
     from brax.training.agents.sac import train as sac

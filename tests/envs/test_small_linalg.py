@@ -111,6 +111,7 @@ def test_mjx_step_lowers_without_library_calls_with_the_option():
     assert all(module.jax is jax for module in small_linalg.MJX_MODULES)
 
 
+@pytest.mark.slow
 def test_rollouts_agree_with_and_without_the_option():
     num_envs, steps = 16, 200
     keys = jax.random.split(jax.random.PRNGKey(3), num_envs)

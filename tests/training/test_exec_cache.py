@@ -81,6 +81,7 @@ def test_the_file_name_follows_what_the_program_depends_on(monkeypatch):
     assert fingerprint(config, "chunk") != same
 
 
+@pytest.mark.slow
 def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tmp_path):
     """train.py twice, each in its own process (where nothing was lowered before the load)."""
     tiny = ["--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",

@@ -16,6 +16,8 @@ from snntd3_jax.training import sharding
 from tests.helpers import ROOT
 
 
+pytestmark = pytest.mark.slow  # one subprocess compiles six placements of the MJX programs
+
 
 @pytest.fixture(scope="module")
 def four_devices():

@@ -72,6 +72,7 @@ def test_loop_options_are_checked():
         TD3(make_actor("mlp", 8), TwinCritic(8), 2, 8, delay_loop="while")
 
 
+@pytest.mark.slow
 def test_shared_env_step_gives_the_same_chunk():
     import sys
     from pathlib import Path

@@ -1,5 +1,6 @@
 """A short CPU run on an easy setting learns: it beats a random policy by a clear margin."""
 
+import pytest
 import jax
 import jax.numpy as jnp
 
@@ -8,6 +9,7 @@ from snntd3_jax.policy.evaluation import evaluate_mjx
 from snntd3_jax.training.trainer import make_train
 
 
+@pytest.mark.slow
 def test_short_run_beats_random_policy_at_a_wide_radius():
     config = TrainConfig.of(
         num_envs=16, hidden=64, timesteps=3, batch_size=128, updates_per_iter=4, buffer_size=50_000,
