@@ -251,7 +251,23 @@ def _plain(row: dict[str, Any]) -> dict[str, Any]:
 
 
 class Progress(Hook):
-    """The printed line per chunk: steps, speed, training episodes and the evaluation."""
+    """The printed line per chunk: steps, speed, training episodes and the evaluation; what its
+    figures mean and where the run's files go, once at the start."""
+
+    def __init__(self, run_dir: Path | None = None):
+        self.run_dir = run_dir
+
+    def start(self, run: Run) -> None:
+        env, cfg = run.config.env, run.config.run
+        mm = env.success_radius * 1e3
+        every = f"every {cfg.eval_every} chunks and at the end" if cfg.eval_every else "at the end"
+        run.echo(f"each line: env steps so far, speed, then the training episodes that ended in the chunk: their mean "
+                 f"return, 'reached' (the share whose fingertip came within {mm:g} mm of the target) and 'held' "
+                 f"(within {mm:g} mm over the last 50 steps); 'eval' is the policy without noise on "
+                 f"{run.config.program.eval_episodes} fresh targets, {every}.")
+        if self.run_dir is not None:
+            run.echo(f"the run writes {self.run_dir}: log.csv, checkpoints/, policy_best/ (the best evaluation), and at "
+                     "the end policy/ (for evaluate.py), summary.json and learning_curve.png")
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         with timed(run.phases, "write_s"):

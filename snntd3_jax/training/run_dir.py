@@ -153,7 +153,7 @@ def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bo
         return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
     files = RunFiles(run_dir, background)
     hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
-             CsvLog(run_dir, resume, background, tensorboard), Progress(), Checkpointer(checkpoints), files]
+             CsvLog(run_dir, resume, background, tensorboard), Progress(run_dir), Checkpointer(checkpoints), files]
     return hooks, files
 
 
