@@ -1,7 +1,6 @@
 """End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
 
 import dataclasses
-import importlib
 import importlib.util
 import json
 import shutil
@@ -33,7 +32,9 @@ def run_cli(*args):
 
 def _script(name):
     """The module behind ``train.py`` or ``evaluate.py`` (the scripts only call its main)."""
-    return importlib.import_module(f"snntd3_jax.cli.{name}")
+    from snntd3_jax.cli import evaluate, train
+
+    return {"train": train, "evaluate": evaluate}[name]
 
 
 def main_in_process(capsys, script, *args):

@@ -5,7 +5,6 @@ noise) in four layouts of common Myo recorders; they must all read to the same s
 """
 
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,9 +16,8 @@ from snntd3_jax.imu.io import CsvOptions
 from snntd3_jax.imu.mapping import forearm_angles
 from snntd3_jax.imu.recording import GRAVITY
 
+from tests.data import make_myo_exports
 from tests.helpers import DATA
-sys.path.insert(0, str(DATA))
-import make_myo_exports  # noqa: E402
 
 EXPORTS = {
     "myo_spec_2s.csv": ("time us", "gyroscope deg/s", "accelerometer g"),
