@@ -2,7 +2,7 @@
 
 Every script that prints a table renders it with ``markdown_table`` from the same JSON it
 writes, so what a script prints, ``run_all.py``'s ``results.md`` and the blocks of
-benchmarks/RESULTS.md are one rendering of one file.
+the pages under benchmarks/pages/ are one rendering of one file.
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ import mujoco
 import numpy as np
 
 import envs  # noqa: F401  (registers Reacher3D-v0)
-from _tables import fixed, markdown_table, ratio, show_and_save
+from benchmarks._tables import fixed, markdown_table, ratio, show_and_save
 
 ENV_IDS = ("Reacher3D-v0", "Reacher-v5")
 

@@ -9,13 +9,17 @@ runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache dir
 only: its row says so. With ``--warm`` the same process is started a second time on the
 cache the first one filled (what a user sees on the second ``train.py`` of the same config).
 
-Each program of ``snntd3_jax.training.driver.training_programs`` (what ``train.py`` compiles) is timed
-in three stages, one after another: tracing (Python: ``jax.jit(f).trace``), lowering to
-StableHLO (``.lower()``) and XLA's compilation (``.compile()``; on a warm start, a cache
-read). ``train.py`` compiles the three programs concurrently, so its compile time is below
-the sum. Beside the compile figures each process times the compiled chunk (median of
-``--repeats`` calls after one untimed call) and one evaluation, so that a lever that compiles
-faster but runs slower is visible: the table's run-time cost is against the first variant.
+Each process compiles the programs as ``train.py`` does
+(``snntd3_jax.training.programs.compile_programs``: chunk, evaluation and init, each traced
+and lowered in turn while the ones before it compile in threads); the total is that call's
+wall clock. Each program's three stages are read from the durations JAX reports for them
+(``jax.monitoring``): tracing, lowering to StableHLO and XLA's compilation (on a warm start, a
+cache read), the last measured while the other programs compile beside it, so the three XLA
+figures can add up to more than the total. Beside the compile figures each process runs the
+compiled chunk through the product's run driver (median of ``--repeats`` calls after one
+untimed call) and times one evaluation, so that a lever that compiles faster but runs slower
+is visible: the table's run-time cost is against the first variant, and the line under the
+table names the fastest cold compile whose chunk runs within 5% of the default's.
 
 With ``--concurrent`` the variants compile at the same time (one process each, enough cores
 on a GPU host, no memory preallocation); their timed calls still run one at a time (a file
@@ -41,7 +45,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _tables import fixed, markdown_table, show_and_save, si3
+from benchmarks._tables import fixed, markdown_table, show_and_save, si3
 
 SCAN_LOOPS = {"delay_loop": "scan", "time_loop": "scan"}
 # name: (XLA flags, TrainConfig overrides)
@@ -61,14 +65,14 @@ LEVERS = {
     "tf32": ("", {"network_precision": "default"}),
     "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),
 }
-PROGRAMS = ("init", "chunk", "evaluate")
 
 
 def parse_overrides(text: str) -> dict:
     """``"num_envs=4,time_loop=scan"`` -> typed TrainConfig overrides (one-line SystemExit if bad)."""
-    from snntd3_jax.config import TrainConfig
+    from snntd3_jax.config import SECTIONS
 
-    types = {f.name: (f.type if isinstance(f.type, str) else f.type.__name__) for f in dataclasses.fields(TrainConfig)}
+    types = {f.name: (f.type if isinstance(f.type, str) else f.type.__name__)
+             for section in SECTIONS.values() for f in dataclasses.fields(section)}
     cast = {"int": int, "float": float, "str": str, "bool": lambda v: v.lower() in ("1", "true", "yes", "on")}
     out = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
@@ -82,54 +86,92 @@ def parse_overrides(text: str) -> dict:
     return out
 
 
-def worker(args: argparse.Namespace) -> dict:
-    """Runs in the child process: trace, lower and compile each program, then time the chunk."""
-    import jax
-    import numpy as np
+class CompileEvents:
+    """The tracing, lowering and XLA-compile durations JAX reports while it is entered, in order.
 
-    from snntd3_jax.training import runtime
+    ``compile_programs`` traces and lowers one program after another on the calling thread (one
+    trace and one lowering event each, the trace of a program's state shape before them) and
+    compiles each in a thread of its own, whose event names the lowered module.
+    """
+
+    TRACE, LOWER, COMPILE = ("/jax/core/compile/jaxpr_trace_duration", "/jax/core/compile/jaxpr_to_mlir_module_duration",
+                             "/jax/core/compile/backend_compile_duration")
+
+    def __init__(self):
+        import jax
+
+        self.events: list[tuple[str, str, float]] = []
+        self.active = False
+        jax.monitoring.register_event_duration_secs_listener(self._listen)
+
+    def __enter__(self) -> "CompileEvents":
+        self.active = True
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.active = False
+
+    def _listen(self, event: str, duration: float, fun_name: str = "", **_) -> None:
+        if self.active and event in (self.TRACE, self.LOWER, self.COMPILE):
+            self.events.append((event, fun_name, duration))  # list.append is atomic: the compile threads add too
+
+    def by_program(self, names: tuple[str, ...]) -> dict[str, dict[str, float]]:
+        """``{"trace_s": {name: s}, "lower_s": ..., "compile_s": ...}`` for ``names``, in the order they were lowered."""
+        stages = {"trace_s": {}, "lower_s": {}, "compile_s": {}}
+        modules, last_trace = {}, None
+        lowered = iter(names)
+        for event, fun_name, seconds in self.events:
+            if event == self.TRACE:
+                last_trace = seconds  # a program's own trace is the last one before its lowering
+            elif event == self.LOWER:
+                name = next(lowered)
+                stages["trace_s"][name], stages["lower_s"][name] = last_trace, seconds
+                modules.setdefault(fun_name, []).append(name)
+        for event, fun_name, seconds in self.events:
+            if event == self.COMPILE and modules.get(fun_name):
+                stages["compile_s"][modules[fun_name].pop(0)] = seconds
+        return stages
+
+
+def _time_runs(config, programs, key, hp, repeats: int, lock: str) -> dict:
+    """The chunk's median run time (through the run driver) and one evaluation's, with the device to itself."""
+    import jax
+
+    from benchmarks.chunk_timing import ChunkTimer, time_chunks
+
+    with open(lock, "a") as handle:  # one timing on the device at a time
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        timer = ChunkTimer(repeats, untimed=1)  # the untimed one finishes the warm-up and loads the program
+        finished = time_chunks(programs, programs.init(key, hp), config, hp, timer)
+        params = finished.state.learner.actor_params
+        jax.block_until_ready(programs.evaluate(params, key, hp))  # untimed
+        start = time.perf_counter()
+        jax.block_until_ready(programs.evaluate(params, key, hp))
+        evaluate_s = time.perf_counter() - start
+        fcntl.flock(handle, fcntl.LOCK_UN)
+    return {"chunk_s": timer.median_s, "evaluate_run_s": evaluate_s, "finite": timer.finite,
+            "env_steps_per_s": config.program.iters_per_chunk * config.env.num_envs / timer.median_s}
+
+
+def worker(args: argparse.Namespace) -> dict:
+    """Runs in the child process: compile the programs as train.py does, then time the chunk and an evaluation."""
+    import jax
+
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.training.driver import training_programs
+    from snntd3_jax.training import runtime
+    from snntd3_jax.training.programs import PROGRAMS, OneDevice, compile_programs
     from snntd3_jax.training.trainer import make_train
 
     runtime.configure("highest", compilation_cache=args.cache_dir)
     config = TrainConfig.of(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})
+    hp, key = config.hyperparams(), jax.random.PRNGKey(0)
     trainer = make_train(config)
-    hp = config.hyperparams()
-    key = jax.random.PRNGKey(0)
-    row: dict = {"trace_s": {}, "lower_s": {}, "compile_s": {}, "config": json.loads(args.overrides)}
-    compiled = {}
-    total_start = time.perf_counter()
-    for name, (fn, fn_args, donate) in training_programs(trainer, key, hp).items():  # what train.py compiles
-        start = time.perf_counter()
-        traced = jax.jit(fn, donate_argnums=(0,) if donate else ()).trace(*fn_args)
-        row["trace_s"][name] = time.perf_counter() - start
-        start = time.perf_counter()
-        lowered = traced.lower()
-        row["lower_s"][name] = time.perf_counter() - start
-        start = time.perf_counter()
-        compiled[name] = lowered.compile()
-        row["compile_s"][name] = time.perf_counter() - start
-    row["total_s"] = time.perf_counter() - total_start
+    events = CompileEvents()
+    with events:
+        programs = compile_programs(trainer, OneDevice(), key=key, hp=hp, echo=lambda _: None)
+    row: dict = {**events.by_program(PROGRAMS), "total_s": programs.compile_s, "config": json.loads(args.overrides)}
     print(f"[{args.name}] compiled in {row['total_s']:.1f}s {row['compile_s']}", file=sys.stderr, flush=True)
-    with open(args.lock, "a") as lock:  # one timing on the device at a time
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        state = compiled["init"](key, hp)
-        state, _ = compiled["chunk"](state, hp)  # untimed: finishes the warm-up and loads the program
-        times = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            state, metrics = compiled["chunk"](state, hp)
-            jax.block_until_ready(metrics)
-            times.append(time.perf_counter() - start)
-        jax.block_until_ready(compiled["evaluate"](state.learner.actor_params, key))  # untimed
-        start = time.perf_counter()
-        jax.block_until_ready(compiled["evaluate"](state.learner.actor_params, key))
-        row["evaluate_run_s"] = time.perf_counter() - start
-        fcntl.flock(lock, fcntl.LOCK_UN)
-    row["chunk_s"] = float(np.median(times))
-    row["env_steps_per_s"] = config.program.iters_per_chunk * config.env.num_envs / row["chunk_s"]
-    row["finite"] = bool(metrics.finite)
+    row.update(_time_runs(config, programs, key, hp, args.repeats, args.lock))
     row["device"] = jax.devices()[0].device_kind
     return row
 
@@ -202,8 +244,32 @@ def render_markdown(data: dict) -> str:
                      fixed(sum(lower.values()) if lower else None), fixed(c.get("init")), fixed(c.get("chunk")),
                      fixed(c.get("evaluate")), fixed(r.get("total_s"), ".1f", " s"), fixed(r.get("chunk_s"), ".3f", " s"),
                      cost, fixed(r.get("evaluate_run_s"), ".3f", " s"), si3(r.get("env_steps_per_s"))])
-    return markdown_table(["variant", "cache", "trace s", "lower s", "XLA init s", "XLA chunk s", "XLA evaluation s",
-                           "total", "chunk run", "run-time cost", "evaluation run", "env steps/s"], rows, "llrrrrrrrrrr")
+    table = markdown_table(["variant", "cache", "trace s", "lower s", "XLA init s", "XLA chunk s", "XLA evaluation s",
+                            "total", "chunk run", "run-time cost", "evaluation run", "env steps/s"], rows, "llrrrrrrrrrr")
+    best = fastest_cheap_lever(data)
+    if best is None:
+        return table
+    lever, timed = best
+    return table + (f"\n\nFastest cold compile whose chunk runs within 5% of the first variant's (run times of the "
+                    f"{timed} rows): {lever['variant']}, {lever['total_s']:.1f} s.")
+
+
+def fastest_cheap_lever(data: dict, allowed: float = 0.05) -> tuple[dict, str] | None:
+    """The cold row of shortest total compile whose chunk runs at most ``allowed`` slower than the first
+    variant's, and the phase whose run times decided it; None without such rows.
+
+    The run times are the warm rows' where the file has them: with --concurrent a cold row's chunk is
+    timed while slower variants may still autotune on the same GPU, and the warm rows are all timed
+    after their short compiles.
+    """
+    ok = [r for r in data["rows"] if "error" not in r and r.get("chunk_s") and "total_s" in r]
+    timed = "warm" if any(r["phase"] == "warm" for r in ok) else "cold"
+    chunk = {r["variant"]: r["chunk_s"] for r in ok if r["phase"] == timed}
+    if not chunk:
+        return None
+    limit = (1 + allowed) * next(iter(chunk.values()))
+    cheap = [r for r in ok if r["phase"] == "cold" and chunk.get(r["variant"], float("inf")) <= limit]
+    return (min(cheap, key=lambda r: r["total_s"]), timed) if cheap else None
 
 
 def main(argv: list[str] | None = None) -> dict:

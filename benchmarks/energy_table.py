@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Firing rates, synaptic operations and the energy proxy per action of a trained SAN.
 
-    python benchmarks/energy.py                                   # checkpoints/reacher3d_snn
-    python benchmarks/energy.py --checkpoint runs/snn_seed0 --json energy.json
+    python benchmarks/energy_table.py                                   # checkpoints/reacher3d_snn
+    python benchmarks/energy_table.py --checkpoint runs/snn_seed0 --json energy.json
 
 Observations come from the random-target evaluation on MJX: ``--envs`` episodes (fresh
 random start and target each, from ``--seed``, the evaluation seed of evaluate.py) run under
@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from _tables import markdown_table
+from benchmarks._tables import markdown_table
 
 DEFAULT_CHECKPOINT = Path("checkpoints/reacher3d_snn")
 
@@ -70,10 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     checkpoint = args.checkpoint or DEFAULT_CHECKPOINT
     if not checkpoint.exists():
-        print(f"energy.py: error: checkpoint not found: {checkpoint} (pass --checkpoint)", file=sys.stderr)
+        print(f"energy_table.py: error: checkpoint not found: {checkpoint} (pass --checkpoint)", file=sys.stderr)
         return 2
     if args.envs < 1 or args.steps < 1:
-        print("energy.py: error: --envs and --steps must be >= 1", file=sys.stderr)
+        print("energy_table.py: error: --envs and --steps must be >= 1", file=sys.stderr)
         return 2
     from snntd3_jax.training import runtime
     from snntd3_jax.files import CheckpointError
@@ -84,11 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         policy = load_policy(checkpoint)
     except CheckpointError as err:
-        print(f"energy.py: error: {err}", file=sys.stderr)
+        print(f"energy_table.py: error: {err}", file=sys.stderr)
         return 2
     if policy.config.network.actor != "snn":
         actor = policy.config.network.actor
-        print(f"energy.py: error: {checkpoint} holds the {actor!r} actor; the proxy compares a SAN", file=sys.stderr)
+        print(f"energy_table.py: error: {checkpoint} holds the {actor!r} actor; the proxy compares a SAN", file=sys.stderr)
         return 2
     import jax
 

@@ -24,9 +24,9 @@ from pathlib import Path
 
 import jax
 
-from _tables import fixed, markdown_table
-from env_options import make_env, parse_options
-from env_throughput import rollout_fn
+from benchmarks._tables import fixed, markdown_table
+from benchmarks.env_options import make_env, parse_options
+from benchmarks.env_throughput import rollout_fn
 
 
 def summarise(trace_dir: Path, steps: int, wall_s: float, top: int) -> dict:

@@ -28,8 +28,8 @@ from mujoco import rollout
 
 import envs
 from envs import task
-from _tables import fixed, markdown_table, mega, ratio, show_and_save
-from env_options import describe, make_env, parse_options
+from benchmarks._tables import fixed, markdown_table, mega, ratio, show_and_save
+from benchmarks.env_options import describe, make_env, parse_options
 
 
 def default_options_env() -> envs.Reacher3D:

@@ -13,8 +13,8 @@ Cholesky factorisation of the constraint Hessian (a cuSOLVER call outside XLA's 
 a GPU). Its accuracy on classic MuJoCo (the accuracy line, ``--options solver=cg``), 20
 episodes of 500 random-torque steps against MuJoCo's default options: 0.056 mm mean and
 4.5 mm worst fingertip gap with one iteration, against 0.163 / 9.1 mm for the arm's Newton
-solver (``python -c "import env_throughput as e, env_options as o, envs; m = o.apply_options(envs.load_model(),
-o.parse_options('solver=cg')); print(e.accuracy_gap(tuned=m))"`` in benchmarks/, CPU).
+solver (``python -c "from benchmarks import env_throughput as e, env_options as o; import envs;
+m = o.apply_options(envs.load_model(), o.parse_options('solver=cg')); print(e.accuracy_gap(tuned=m))"``, CPU).
 MJX's Warp implementation (``mjx.put_model(..., impl='warp')``) needs the ``warp-lang`` and
 ``mujoco-warp`` packages (mujoco-warp 3.17.0 matches mujoco 3.17); it is not a dependency.
 
@@ -29,9 +29,9 @@ import argparse
 import jax
 import jax.numpy as jnp
 from envs import reacher3d
-from _tables import markdown_table, ratio, show_and_save
-from env_options import make_env, parse_options
-from env_throughput import time_mjx
+from benchmarks._tables import markdown_table, ratio, show_and_save
+from benchmarks.env_options import make_env, parse_options
+from benchmarks.env_throughput import time_mjx
 
 
 def describe_variant(spec: str, iterations: int) -> str:

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import envs
-from _tables import fixed, markdown_table, sci, show_and_save
+from benchmarks._tables import fixed, markdown_table, sci, show_and_save
 from snntd3_jax.policy.evaluation import time_policy, visited_observations
 from snntd3_jax.policy.loader import load_policy
 

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _tables import markdown_table, show_and_save
+from benchmarks._tables import markdown_table, show_and_save
 from snntd3_jax.imu import estimate_orientation, load_recording
 from snntd3_jax.imu.metrics import rms_error_deg
 from snntd3_jax.imu.recording import resample

@@ -23,10 +23,11 @@ ratio in the table comes from one call (``snn`` is added when missing).
 Contenders:
 
 * ``snn`` and ``mlp``: ``TrainConfig()`` defaults with that actor, or the ``train.py`` options
-  of ``--ours-options`` (a recipe other than the defaults, shown in the table); the same programs
-  ``train.py`` compiles (``snntd3_jax.training.driver.training_programs``), run chunk by chunk here
-  instead of through ``run_training`` because that loop's budget leaves out compile and
-  evaluation, scores on a new key at each evaluation and writes checkpoints inside the run.
+  of ``--ours-options`` (a recipe other than the defaults, shown in the table); the programs
+  ``train.py`` compiles (``snntd3_jax.training.programs.compile_programs``), run by its driver
+  (``snntd3_jax.training.driver.run``) with one hook, ``Scoring``, which scores on the grid
+  below and stops the run. ``train.py``'s own hooks stay out: its time budget leaves out
+  compile and evaluation, it evaluates on a new key each time and it writes checkpoints.
 * ``brax_ppo`` and ``brax_sac``: brax 0.14.2 through ``envs.brax`` with MuJoCo Playground's
   published hyperparameters for its dm_control-suite tasks (``brax_ppo_config`` and
   ``brax_sac_config`` in ``mujoco_playground/config/dm_control_suite_params.py``), changed only
@@ -64,6 +65,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from snntd3_jax.training.driver import Hook
+
 ROOT = Path(__file__).resolve().parent.parent
 OURS = ("snn", "mlp")
 BRAX = ("brax_ppo", "brax_sac")
@@ -86,7 +89,7 @@ SAC_PUBLISHED = dict(
     num_envs=128, batch_size=512, grad_updates_per_step=8, max_replay_size=1048576 * 4, min_replay_size=8192,
 )
 # One setting changed per variant; with the published point, five members per algorithm (the
-# sweep that chose our defaults had four, benchmarks/RESULTS.md section 2).
+# sweep that chose our defaults had four, benchmarks/pages/success.md).
 SWEEP = {
     "brax_ppo": [{}, {"learning_rate": 3e-4}, {"reward_scaling": 1.0}, {"num_envs": 1024}, {"discounting": 0.99}],
     "brax_sac": [{}, {"learning_rate": 3e-4}, {"reward_scaling": 10.0}, {"num_envs": 256}, {"discounting": 0.995}],
@@ -174,30 +177,42 @@ class CompileClock:
 
 
 # -- contenders (each in its own process) ----------------------------------------------------
+class Scoring(Hook):
+    """The run driver's hook for our contender: after each chunk, stop on a non-finite loss, else score
+    the policy when a grid point has passed, and end the run at success or when the budget is spent."""
+
+    def __init__(self, scorer: Scorer):
+        self.scorer = scorer
+
+    def start(self, run) -> None:
+        self.key = self.scorer.key()
+
+    def after_chunk(self, run, report) -> None:
+        env_steps = int(report.metrics.env_steps)
+        if not bool(report.metrics.finite):
+            raise RuntimeError(f"non-finite loss or parameter after {env_steps} env steps")
+        evaluate = lambda: run.programs.evaluate(run.state.learner.actor_params, self.key, run.hp)  # noqa: E731
+        if self.scorer.due() and self.scorer.record(evaluate, env_steps):
+            run.request_stop("scored: 0.95 reached and held, or the budget spent")
+
+
 def run_ours(actor: str, scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]:
+    """Our contender: train.py's programs (compile_programs) run by its driver with the scoring hook."""
     import jax
 
     from snntd3_jax.config import TrainConfig
-    from snntd3_jax.training.driver import _compile_all, training_programs
+    from snntd3_jax.training.driver import run
+    from snntd3_jax.training.programs import OneDevice, compile_programs
     from snntd3_jax.training.trainer import make_train
 
     sizes = dict(OURS_SMOKE, episode_length=scorer.episode_length) if smoke else {}
     # the scoring sets the targets and the stop: a recipe's sizes apply, its eval and stop settings do not
-    config = TrainConfig.of(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes, "total_steps": 10**12})
-    trainer = make_train(config)
-    hp = config.hyperparams()
-    key = jax.random.PRNGKey(config.run.seed)
-    compiled, compile_wall_s = _compile_all(training_programs(trainer, key, hp))
-    state = compiled["init"](key, hp)
-    eval_key = scorer.key()
-    while True:
-        state, metrics = compiled["chunk"](state, hp)
-        env_steps = int(metrics.env_steps)  # waits for the chunk
-        if not bool(metrics.finite):
-            raise RuntimeError(f"non-finite loss or parameter after {env_steps} env steps")
-        if scorer.due() and scorer.record(lambda: compiled["evaluate"](state.learner.actor_params, eval_key), env_steps):
-            break
-    return {"settings": config.to_dict(), "compile_wall_s": compile_wall_s}
+    config = TrainConfig.of(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes,
+                               "total_steps": 10**12, "time_budget_s": 0.0, "stop_success": 0.0})
+    hp, key = config.hyperparams(), jax.random.PRNGKey(config.run.seed)
+    programs = compile_programs(make_train(config), OneDevice(), key=key, hp=hp, echo=lambda _: None)
+    run(programs, programs.init(key, hp), [Scoring(scorer)], config, hp=hp)
+    return {"settings": config.flat(), "compile_wall_s": programs.compile_s}
 
 
 def _brax_scoring(scorer: Scorer):
@@ -350,11 +365,10 @@ def summarise(curve: list[dict]) -> dict[str, Any]:
 # -- the driver ------------------------------------------------------------------------------
 def ours_overrides(options: str) -> dict[str, Any]:
     """The TrainConfig fields that the ``train.py`` options in ``options`` set, e.g. ``"--n-step 3"``."""
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    import train
+    from snntd3_jax.cli import train as train_cli
+    from snntd3_jax.config import TrainConfig
 
-    parser = train.build_parser()
+    parser = train_cli.build_parser()
     parser.exit_on_error = False
     try:
         args, rest = parser.parse_known_args(shlex.split(options))
@@ -362,11 +376,11 @@ def ours_overrides(options: str) -> dict[str, Any]:
         raise PeersError(f"--ours-options: {err}") from None
     if rest:
         raise PeersError(f"--ours-options: not train.py options: {' '.join(rest)}")
-    overrides = train.option_overrides(args)
+    overrides = train_cli.option_overrides(args)
     if "actor" in overrides:
         raise PeersError("--ours-options: the actor is the contender's (snn or mlp), not an option")
     try:
-        train.TrainConfig.of(**overrides)
+        TrainConfig.of(**overrides)
     except ValueError as err:
         raise PeersError(f"--ours-options: {err}") from None
     return overrides

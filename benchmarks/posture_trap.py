@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from _tables import fixed, markdown_table, show_and_save
+from benchmarks._tables import fixed, markdown_table, show_and_save
 
 DEFAULT_ELEVATIONS = (50.0, 55.0, 57.0, 58.5, 60.0)
 STARTS = ("elbow_up", "rest")

@@ -47,7 +47,7 @@ CANDIDATES = {
     # (benchmarks/results/compile_levers.json); does the whole run gain?
     "n3_1024_noise_no_triton": _MANY_ENVS + _NOISE,
     # the networks' matmuls on TF32 tensor cores (the physics stays float32): the updates are most
-    # of an iteration (RESULTS section 2), and their GEMMs run in float32 without tensor cores today
+    # of an iteration (benchmarks/pages/throughput.md), and their GEMMs run in float32 without tensor cores today
     "n3_1024_noise_tf32": _MANY_ENVS + _NOISE + _TF32,
     "n3_1024_noise_tf32_no_triton": _MANY_ENVS + _NOISE + _TF32,
     # the last one through train.py's own options, as a user would type it, stopping only when
@@ -103,7 +103,7 @@ def _rest_of_run(row: dict) -> str:
 
 def render_markdown(data: dict) -> str:
     """One row per candidate and seed: process wall clock, compile, training, and when 0.95 came."""
-    from _tables import markdown_table
+    from benchmarks._tables import markdown_table
 
     rows = []
     for r in data["rows"]:

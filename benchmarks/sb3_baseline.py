@@ -627,7 +627,7 @@ def _json_default(obj):
 
 def render_markdown(result: dict) -> str:
     """The run in one table, then its success curve (the JSON of main)."""
-    from _tables import markdown_table
+    from benchmarks._tables import markdown_table
 
     tr, fe, t95 = result["training"], result["final_eval"], result["time_to_0.95"]
     host = result.get("host") or {}

@@ -57,7 +57,7 @@ def train_for(env_id: str, seconds: float, threads: int, seed: int) -> dict:
 
 def render_markdown(data: dict) -> str:
     """One row per env: SB3's training env steps/s, then the ratio."""
-    from _tables import markdown_table
+    from benchmarks._tables import markdown_table
 
     rows = [[r.get("repeat", 0) + 1, r["name"], f"{r['env_steps_per_s']:.1f}", f"{r['env_steps']:,}", f"{r['seconds']:.0f} s",
              r["torch_threads"]] for r in data["rows"]]

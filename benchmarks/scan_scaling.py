@@ -3,12 +3,13 @@
 
 Each member is a full training run of the default config (256 envs, its own seed, its own
 replay buffer); the members of a scan run as one vmapped program, exactly as
-``train.py --sweep`` runs them. Timed: the chunk function (``iters_per_chunk`` iterations of
+``train.py --sweep`` runs them: ``compile_programs(trainer, SweepMembers(n))`` compiles it and
+the product's run driver runs its chunks. Timed: the chunk (``iters_per_chunk`` iterations of
 acting and 8 updates each), after the warm-up (random actions, no updates) is over, median
 of ``--repeats`` calls after one untimed call. The programs for all member counts are
-compiled first, concurrently in threads, then timed one after another; compile time (per
-program, while the others compiled too) and device memory per member (state bytes plus XLA's
-temporaries) are reported apart.
+compiled first, concurrently in threads, then timed one after another; compile time (of one
+member count's init, chunk and evaluation programs, while the others compiled too) and device
+memory per member (state bytes plus XLA's temporaries of the chunk) are reported apart.
 
     python benchmarks/scan_scaling.py --members 1 16 64 --json scan.json
     python benchmarks/scan_scaling.py --members 1 16 --candidate fast   # a recipe of recipe_probe.py
@@ -21,73 +22,57 @@ override it.
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from _tables import fixed, markdown_table, show_and_save, si3
-from snntd3_jax.training import runtime
+from benchmarks._tables import fixed, markdown_table, show_and_save, si3
+from benchmarks.chunk_timing import ChunkTimer, time_chunks
+from snntd3_jax.cli import train as train_cli
 from snntd3_jax.config import TrainConfig
+from snntd3_jax.training import runtime
+from snntd3_jax.training.programs import Programs, SweepMembers, compile_programs
 from snntd3_jax.training.sweep import stack_hyperparams
 from snntd3_jax.training.trainer import make_train
 
 
-def compile_members(base: TrainConfig, members: int):
-    """The vmapped init and chunk of ``members`` seeds of ``base``; returns (programs, seconds)."""
+def compile_members(base: TrainConfig, members: int) -> tuple[Programs, jax.Array, object]:
+    """The programs of ``members`` seeds of ``base`` as one vmapped program; returns (programs, keys, hp)."""
     configs = [base.replace(seed=s) for s in range(members)]
-    trainer = make_train(base)
     hp = stack_hyperparams(configs)
     keys = jnp.stack([jax.random.PRNGKey(c.run.seed) for c in configs])
-    start = time.perf_counter()
-    init = jax.jit(jax.vmap(trainer.init)).lower(keys, hp).compile()
-    state_shape = jax.eval_shape(jax.vmap(trainer.init), keys, hp)
-    chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0).lower(state_shape, hp).compile()
-    return (keys, hp, init, chunk, state_shape), time.perf_counter() - start
+    programs = compile_programs(make_train(base), SweepMembers(members), key=keys, hp=hp, echo=lambda _: None)
+    return programs, keys, hp
 
 
-def measure(base: TrainConfig, members: int, programs, compile_s: float, repeats: int) -> dict:
-    keys, hp, init, chunk, state_shape = programs
-    state = jax.block_until_ready(init(keys, hp))
-    while int(state.env_steps[0]) <= base.td3.warmup_steps:  # leave the warm-up behind
-        state, _ = chunk(state, hp)
-    state, metrics = jax.block_until_ready(chunk(state, hp))  # untimed
-    times = []
-    for _ in range(repeats):
-        tick = time.perf_counter()
-        state, metrics = jax.block_until_ready(chunk(state, hp))
-        times.append(time.perf_counter() - tick)
-    state_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(state_shape))
-    analysis = chunk.memory_analysis()
+def measure(base: TrainConfig, members: int, programs: Programs, keys, hp, repeats: int) -> dict:
+    """One row: the median chunk (after the warm-up and one untimed chunk), throughput and memory per member."""
+    timer = ChunkTimer(repeats, untimed=1, after_steps=base.td3.warmup_steps)
+    finished = time_chunks(programs, programs.init(keys, hp), base, hp, timer)
+    state_bytes = sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(finished.state))
+    analysis = programs.chunk.memory_analysis()
     temp = getattr(analysis, "temp_size_in_bytes", 0) if analysis is not None else 0
-    seconds = float(np.median(times))
-    iters = base.program.iters_per_chunk
+    seconds, iters = timer.median_s, base.program.iters_per_chunk
     return {
         "members": members,
         "chunk_s": seconds,
-        "compile_s": compile_s,
+        "compile_s": programs.compile_s,
         "env_steps_per_s_total": members * iters * base.env.num_envs / seconds,
         "updates_per_s_total": members * iters * base.td3.updates_per_iter / seconds,
         "memory_per_member_mib": (state_bytes + temp) / members / 2**20,
-        "finite": bool(np.all(metrics.finite)),
+        "finite": timer.finite,
     }
 
 
 def candidate_config(name: str) -> TrainConfig:
     """The TrainConfig that ``train.py`` builds from recipe_probe.py's candidate ``name``."""
-    from recipe_probe import CANDIDATES, ROOT
+    from benchmarks.recipe_probe import CANDIDATES
 
     if name not in CANDIDATES:
         raise SystemExit(f"scan_scaling.py: unknown candidate {name!r}: choose from {', '.join(CANDIDATES)}")
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
-    import train
-
-    return train.config_from_args(train.build_parser().parse_args(CANDIDATES[name]))
+    return train_cli.config_from_args(train_cli.build_parser().parse_args(CANDIDATES[name]))
 
 
 def base_config(args: argparse.Namespace) -> TrainConfig:
@@ -139,22 +124,19 @@ def main() -> None:
     jax.config.update("jax_default_matmul_precision", "highest")
     start = time.perf_counter()
     with ThreadPoolExecutor(len(args.members)) as pool:  # XLA compiles concurrently (GIL released)
-        futures = [pool.submit(compile_members, base, m) for m in args.members]
-        compiled = [f.result() for f in futures]
+        compiled = list(pool.map(lambda m: compile_members(base, m), args.members))
     print(f"compiled {len(args.members)} scans concurrently in {time.perf_counter() - start:.1f}s", flush=True)
     rows = []
-    for members, (programs, compile_s) in zip(args.members, compiled):
-        rows.append(measure(base, members, programs, compile_s, args.repeats))
+    for members in args.members:
+        rows.append(measure(base, members, *compiled.pop(0), args.repeats))  # pop: free each one's device memory
         print(rows[-1], flush=True)
-        del programs
-    compiled.clear()
     one = rows[0]["chunk_s"] if rows[0]["members"] == 1 else float("nan")
     for r in rows:
         r["time_vs_one_member"] = r["chunk_s"] / one
     print(f"\n{jax.devices()[0].device_kind}, {base.network.actor} actor, {base.env.num_envs} envs per member, "
           f"{base.program.iters_per_chunk} iterations x {base.td3.updates_per_iter} updates per chunk, "
           f"network precision {base.program.network_precision!r}")
-    results = {"device": jax.devices()[0].device_kind, "candidate": args.candidate, "config": dataclasses.asdict(base),
+    results = {"device": jax.devices()[0].device_kind, "candidate": args.candidate, "config": base.flat(),
                "rows": rows}
     show_and_save(results, render_markdown, args.json)
 

@@ -6,7 +6,7 @@ under the same deterministic policy (see ``snntd3_jax.policy.sim2sim``). Prints 
 rates on each backend, their per-episode agreement, and how far the observations drift apart;
 ``--json`` keeps those figures and each episode's reached / held flags (no observations).
 
-    python benchmarks/sim2sim.py --checkpoint checkpoints/reacher3d_snn --episodes 1000 --seed 777 --json out.json
+    python benchmarks/sim2sim_table.py --checkpoint checkpoints/reacher3d_snn --episodes 1000 --seed 777 --json out.json
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 import time
 from pathlib import Path
 
-from _tables import fixed, markdown_table, sci, show_and_save
+from benchmarks._tables import fixed, markdown_table, sci, show_and_save
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,10 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", type=Path, default=None, help="write the summary here")
     args = p.parse_args(argv)
     if args.episodes < 1 or args.chunk < 1:
-        print("sim2sim.py: error: --episodes and --chunk must be >= 1", file=sys.stderr)
+        print("sim2sim_table.py: error: --episodes and --chunk must be >= 1", file=sys.stderr)
         return 2
     if args.success_radius is not None and not args.success_radius > 0:
-        print("sim2sim.py: error: --success-radius must be > 0", file=sys.stderr)
+        print("sim2sim_table.py: error: --success-radius must be > 0", file=sys.stderr)
         return 2
 
     import jax
@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         policy = load_policy(args.checkpoint)
     except CheckpointError as err:
-        print(f"sim2sim.py: error: {err}", file=sys.stderr)
+        print(f"sim2sim_table.py: error: {err}", file=sys.stderr)
         return 2
     start = time.perf_counter()
     result = run_policy_sim2sim(policy, args.episodes, args.seed, args.success_radius, args.chunk)

@@ -1,13 +1,15 @@
 #!/usr/bin/env python3
 """Throughput of the full train step: env steps/s and gradient updates/s, SAN and MLP actor.
 
-For each (actor, number of envs) the default config's chunk function (``--iters-per-chunk``
-iterations, each one env step in every env and ``updates_per_iter`` TD3 updates of batch
-``batch_size``) is compiled, run once untimed with the warm-up already over (so every timed
-iteration learns), and timed over ``--repeats`` calls (median). Gradient updates count critic
-updates; the actor and the targets are updated on every ``policy_delay``-th of them. All
-programs are compiled first, concurrently in threads (XLA releases the GIL), then timed one
-after another; compile time per program is reported apart.
+For each (actor, number of envs) the default config's programs are compiled as ``train.py``
+compiles them (``snntd3_jax.training.programs.compile_programs``: init, chunk and evaluation),
+and the chunk (``--iters-per-chunk`` iterations, each one env step in every env and
+``updates_per_iter`` TD3 updates of batch ``batch_size``) runs through the product's run
+driver: once untimed with the warm-up already over (so every timed iteration learns), then
+``--repeats`` timed calls (median). Gradient updates count critic updates; the actor and the
+targets are updated on every ``policy_delay``-th of them. All programs are compiled first,
+concurrently in threads (XLA releases the GIL), then timed one after another; compile time
+per configuration (its three programs) is reported apart.
 
     python benchmarks/train_throughput.py --envs 256 1024 4096 --actors snn mlp --json tp.json
 """
@@ -15,25 +17,22 @@ after another; compile time per program is reported apart.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 from concurrent.futures import ThreadPoolExecutor
 
 import jax
-import numpy as np
 
-from _tables import fixed, markdown_table, show_and_save, si3
-from snntd3_jax.training import runtime
+from benchmarks._tables import fixed, markdown_table, show_and_save, si3
+from benchmarks.chunk_timing import ChunkTimer, time_chunks
 from snntd3_jax.config import TrainConfig
+from snntd3_jax.training import runtime
+from snntd3_jax.training.programs import OneDevice, compile_programs
 from snntd3_jax.training.trainer import make_train
 
 
-def _compile(trainer, hp, key):
-    start = time.perf_counter()
-    init = jax.jit(trainer.init).lower(key, hp).compile()
-    shape = jax.eval_shape(trainer.init, key, hp)
-    chunk = jax.jit(trainer.chunk, donate_argnums=0).lower(shape, hp).compile()
-    return init, chunk, time.perf_counter() - start
+def _compile(config: TrainConfig, key):
+    """The programs of ``config`` on the default device (their ``compile_s``: seconds for all three)."""
+    return compile_programs(make_train(config), OneDevice(), key=key, hp=config.hyperparams(), echo=lambda _: None)
 
 
 ACTOR_NAMES = {"snn": "SAN", "mlp": "MLP"}
@@ -50,57 +49,51 @@ def render_markdown(data: dict) -> str:
     return table
 
 
+def _measure(config: TrainConfig, programs, key, repeats: int) -> dict:
+    """One row: the median chunk of ``repeats`` after an untimed one, and what it amounts to per second."""
+    hp = config.hyperparams()
+    timer = ChunkTimer(repeats, untimed=1)
+    time_chunks(programs, programs.init(key, hp), config, hp, timer)
+    seconds, iters = timer.median_s, config.program.iters_per_chunk
+    flat = config.flat()
+    return {
+        "actor": config.network.actor,
+        "num_envs": config.env.num_envs,
+        "chunk_s": seconds,
+        "env_steps_per_s": iters * config.env.num_envs / seconds,
+        "updates_per_s": iters * config.td3.updates_per_iter / seconds,
+        "samples_per_s": iters * config.td3.updates_per_iter * config.td3.batch_size / seconds,
+        "compile_s": programs.compile_s,
+        "finite": timer.finite,
+        "config": {k: flat[k] for k in ("batch_size", "updates_per_iter", "timesteps", "hidden", "iters_per_chunk")},
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--envs", type=int, nargs="+", default=[256, 1024, 4096])
     parser.add_argument("--actors", nargs="+", default=["snn", "mlp"], choices=["snn", "mlp"])
     parser.add_argument("--iters-per-chunk", type=int, default=50)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--threads", type=int, default=6, help="programs compiled at the same time")
+    parser.add_argument("--threads", type=int, default=6, help="configurations compiled at the same time")
     parser.add_argument("--no-compile-cache", action="store_true", help="cold compiles (no persistent cache)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
     runtime.configure("highest", compilation_cache=not args.no_compile_cache)
 
-    cases = []
-    for actor in args.actors:
-        for n in args.envs:
-            config = TrainConfig.of(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
-            cases.append((config, make_train(config)))
+    configs = [TrainConfig.of(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
+               for actor in args.actors for n in args.envs]
     key = jax.random.PRNGKey(0)
     start = time.perf_counter()
     with ThreadPoolExecutor(max(1, args.threads)) as pool:
-        futures = [pool.submit(_compile, trainer, config.hyperparams(), key) for config, trainer in cases]
-        compiled = [f.result() for f in futures]
+        compiled = list(pool.map(lambda config: _compile(config, key), configs))
     compile_wall = time.perf_counter() - start
-    print(f"compiled {len(cases)} programs in {compile_wall:.1f}s wall-clock ({args.threads} threads)", flush=True)
+    print(f"compiled {len(configs)} configurations in {compile_wall:.1f}s wall-clock ({args.threads} threads)", flush=True)
 
     rows = []
-    for (config, _), (init, chunk, compile_s) in zip(cases, compiled):
-        hp = config.hyperparams()
-        state = init(key, hp)
-        state, metrics = jax.block_until_ready(chunk(state, hp))  # untimed
-        times = []
-        for _ in range(args.repeats):
-            tick = time.perf_counter()
-            state, metrics = jax.block_until_ready(chunk(state, hp))
-            times.append(time.perf_counter() - tick)
-        seconds = float(np.median(times))
-        iters = config.program.iters_per_chunk
-        rows.append({
-            "actor": config.network.actor,
-            "num_envs": config.env.num_envs,
-            "chunk_s": seconds,
-            "env_steps_per_s": iters * config.env.num_envs / seconds,
-            "updates_per_s": iters * config.td3.updates_per_iter / seconds,
-            "samples_per_s": iters * config.td3.updates_per_iter * config.td3.batch_size / seconds,
-            "compile_s": compile_s,
-            "finite": bool(metrics.finite),
-            "config": {k: v for k, v in dataclasses.asdict(config).items()
-                       if k in ("batch_size", "updates_per_iter", "timesteps", "hidden", "iters_per_chunk")},
-        })
+    for config in configs:
+        rows.append(_measure(config, compiled.pop(0), key, args.repeats))  # pop: free each one's device memory
         print(rows[-1], flush=True)
-        del state, init, chunk
 
     device = jax.devices()[0].device_kind
     print(f"\n{device}, {args.iters_per_chunk} iterations per timed chunk, batch {TrainConfig().td3.batch_size}, "

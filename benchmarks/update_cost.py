@@ -5,7 +5,7 @@ XLA's ``cost_analysis`` of a compiled program counts a loop body once, whatever 
 count; the update program is a ``lax.scan`` over ``updates_per_iter / policy_delay`` blocks
 (``policy_delay`` critic updates and one actor update each), so its figures are multiplied by
 the number of blocks here. The result is the same on any backend (the program is the same);
-it gives the compute and memory bound of a scan of N members (benchmarks/RESULTS.md section 8).
+it gives the compute and memory bound of a scan of N members (benchmarks/pages/scan.md).
 
     python benchmarks/update_cost.py --members 1 16 64
 """

@@ -1,26 +1,16 @@
 """The env benchmarks' helpers: option sets (benchmarks/env_options.py) and the profile summary
 (benchmarks/env_profile.py), without a GPU."""
 
-from tests.helpers import ROOT
 import gzip
-import importlib
 import json
-from pathlib import Path
 
 import mujoco
 import pytest
 
-BENCHMARKS = ROOT / "benchmarks"
+from benchmarks import env_options, env_profile
 
 
-@pytest.fixture
-def bench(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCHMARKS))
-    return importlib.import_module("env_options"), importlib.import_module("env_profile")
-
-
-def test_option_sets_parse_apply_and_reject_bad_input(bench):
-    env_options, _ = bench
+def test_option_sets_parse_apply_and_reject_bad_input():
     opts = env_options.parse_options("iter=3, ls=2,off=contact+limit,on=warmstart")
     model = env_options.apply_options(env_options.envs.load_model(), opts)
     assert (model.opt.iterations, model.opt.ls_iterations) == (3, 2)
@@ -40,8 +30,7 @@ def test_option_sets_parse_apply_and_reject_bad_input(bench):
         env_options.parse_options("solver=lbfgs")
 
 
-def test_linalg_option_builds_the_env_with_the_unrolled_cholesky(bench):
-    env_options, _ = bench
+def test_linalg_option_builds_the_env_with_the_unrolled_cholesky():
     assert env_options.make_env(env_options.parse_options("linalg=unrolled")).unrolled_linalg
     assert not env_options.make_env(env_options.parse_options("linalg=library")).unrolled_linalg
     assert env_options.make_env({}).unrolled_linalg  # the env's default
@@ -49,8 +38,7 @@ def test_linalg_option_builds_the_env_with_the_unrolled_cholesky(bench):
         env_options.parse_options("linalg=lapack")
 
 
-def test_cg_solver_option_steps_the_mjx_env(bench):
-    env_options, _ = bench
+def test_cg_solver_option_steps_the_mjx_env():
     import jax
     import numpy as np
 
@@ -63,8 +51,7 @@ def test_cg_solver_option_steps_the_mjx_env(bench):
     assert np.all(np.isfinite(np.asarray(state.obs))) and int(state.steps) == 5
 
 
-def test_profile_summary_counts_only_the_device_streams(bench, tmp_path):
-    _, env_profile = bench
+def test_profile_summary_counts_only_the_device_streams(tmp_path):
     meta = [
         {"ph": "M", "name": "process_name", "pid": 1, "args": {"name": "/device:GPU:0"}},
         {"ph": "M", "name": "process_name", "pid": 2, "args": {"name": "/host:CPU"}},

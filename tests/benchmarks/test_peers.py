@@ -2,33 +2,27 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
+from benchmarks import peers
+from benchmarks.runner import child_environment
 from tests.helpers import ROOT
 
 
-@pytest.fixture
-def peers(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    return importlib.import_module("peers")
-
-
-def _run(peers, name, curve, **extra):
+def _run(name, curve, **extra):
     return {"name": name, "overrides": extra.pop("overrides", {}), "budget_s": 600.0, "card": "test card",
             "compile_s": 12.5, "env_steps_per_s": 80_000.0, "curve": curve, **peers.summarise(curve), **extra}
 
 
-def test_summary_table_and_plot(peers, tmp_path):
+def test_summary_table_and_plot(tmp_path):
     point = lambda t, steps, reached, held: {"wall_s": t, "env_steps": steps, "reached": reached, "held": held}  # noqa: E731
-    snn = _run(peers, "snn", [point(40, 1e6, 0.8, 0.7), point(50, 2e6, 0.97, 0.96)])
-    ppo = _run(peers, "brax_ppo", [point(60, 5e6, 0.9, 0.5), point(100, 9e6, 0.96, 0.951)], overrides={"learning_rate": 3e-4})
-    sac = _run(peers, "brax_sac", [point(30, 1e5, 0.5, 0.2), point(600, 3e6, 0.93, 0.9), point(610, 3.1e6, 0.92, 0.94)])
+    snn = _run("snn", [point(40, 1e6, 0.8, 0.7), point(50, 2e6, 0.97, 0.96)])
+    ppo = _run("brax_ppo", [point(60, 5e6, 0.9, 0.5), point(100, 9e6, 0.96, 0.951)], overrides={"learning_rate": 3e-4})
+    sac = _run("brax_sac", [point(30, 1e5, 0.5, 0.2), point(600, 3e6, 0.93, 0.9), point(610, 3.1e6, 0.92, 0.94)])
     assert snn["success"]["wall_s"] == 50 and ppo["success"]["wall_s"] == 100 and sac["success"] is None
     assert sac["best"]["wall_s"] == 610  # the best lower rate (0.92 against 0.90)
     data = {"date": "d", "card": "test card", "budget_s": 600.0, "command": "python benchmarks/peers.py", "runs": [snn, ppo, sac],
@@ -48,12 +42,13 @@ def test_summary_table_and_plot(peers, tmp_path):
 
 
 def test_usage_error_is_one_line():
-    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke"], capture_output=True, text=True)
+    proc = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke"], capture_output=True, text=True,
+                          env=child_environment())
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["peers.py: error: --json FILE is required (or --render FILES)"]
 
 
-def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
+def test_smoke_run_scores_every_contender_on_the_same_targets(tmp_path):
     """The driver end to end on the CPU: our SAN is added as the reference, Brax SAC trains and is scored."""
     out = tmp_path / "peers.json"
     # The workers inherit XLA_FLAGS from conftest.py (backend optimisation off): compile is nearly
@@ -61,7 +56,7 @@ def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
     proc = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "peers.py"), "--smoke", "--contenders", "brax_sac", "--budget-s", "1",
          "--json", str(out), "--markdown", str(tmp_path / "peers.md"), "--plot", str(tmp_path / "peers.png")],
-        capture_output=True, text=True, cwd=ROOT, timeout=900,
+        capture_output=True, text=True, cwd=ROOT, timeout=900, env=child_environment(),
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     data = json.loads(out.read_text())
@@ -74,10 +69,10 @@ def test_smoke_run_scores_every_contender_on_the_same_targets(peers, tmp_path):
     assert "Brax SAC" in (tmp_path / "peers.md").read_text() and (tmp_path / "peers.png").is_file()
 
 
-def test_our_contenders_take_train_options_and_brax_keeps_its_own(peers, monkeypatch, tmp_path):
+def test_our_contenders_take_train_options_and_brax_keeps_its_own(monkeypatch, tmp_path):
     assert peers.ours_overrides("--num-envs 1024 --n-step 3 --triton-gemm false") == {
         "num_envs": 1024, "n_step": 3, "triton_gemm": False}
-    for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "invalid int"),
+    for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "expected a whole number"),
                       ("--actor mlp", "the actor is the contender's"), ("--num-envs 0", "num_envs")):
         with pytest.raises(peers.PeersError, match=says):
             peers.ours_overrides(bad)

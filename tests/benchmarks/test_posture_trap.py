@@ -1,21 +1,12 @@
 """benchmarks/posture_trap.py: one small run and a bad checkpoint (CPU); its pose is tested in test_elbow_up_starts.py."""
 
-import importlib
 import json
-from pathlib import Path
 
-import pytest
-
+from benchmarks import posture_trap as trap
 from tests.helpers import ROOT
 
 
-@pytest.fixture
-def trap(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    return importlib.import_module("posture_trap")
-
-
-def test_a_small_run_writes_its_rows(trap, tmp_path, capsys):
+def test_a_small_run_writes_its_rows(tmp_path, capsys):
     out = tmp_path / "posture.json"
     argv = ["--checkpoint", f"release={ROOT / 'checkpoints' / 'reacher3d_snn'}", "--elevations", "60",
             "--azimuths", "1", "--steps", "120", "--json", str(out)]
@@ -29,7 +20,7 @@ def test_a_small_run_writes_its_rows(trap, tmp_path, capsys):
     assert "| `release` | rest | 60 deg | 1/1 | 1/1 |" in capsys.readouterr().out
 
 
-def test_bad_checkpoint_is_one_line(trap, tmp_path, capsys):
+def test_bad_checkpoint_is_one_line(tmp_path, capsys):
     assert trap.main(["--checkpoint", str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("posture_trap.py: error:")

@@ -4,22 +4,19 @@ The end-to-end tests are skipped unless the ``baseline`` extra (stable-baselines
 installed; the choice of device and threads is tested without it.
 """
 
-from tests.helpers import ROOT
-import importlib
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-BENCHMARKS = ROOT / "benchmarks"
+from benchmarks import sb3_baseline
 
 
 @pytest.fixture
-def script(monkeypatch):
-    # on sys.path (not loaded from a file spec) so that spawned evaluation workers find it too
-    monkeypatch.syspath_prepend(str(BENCHMARKS))
-    return importlib.import_module("sb3_baseline")
+def script():
+    # imported as benchmarks.sb3_baseline (not loaded from a file spec), so that spawned evaluation
+    # workers, which get this process's sys.path, import it by that name too
+    return sb3_baseline
 
 
 @pytest.fixture

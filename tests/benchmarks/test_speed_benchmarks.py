@@ -1,22 +1,16 @@
-"""benchmarks/compile_time.py and benchmarks/recipe_probe.py without a GPU: levers, variants,
-isolation of a bad XLA flag, the cost column, and candidates that train.py accepts."""
+"""benchmarks/compile_time.py, recipe_probe.py and scan_scaling.py without a GPU: levers, variants,
+isolation of a bad XLA flag, the cost column, candidates that train.py accepts, and the compile-stage
+attribution and chunk timing through the product's compile_programs and run driver."""
 
 import argparse
-import importlib
-from pathlib import Path
 
 import pytest
 
-from tests.helpers import ROOT
+from benchmarks import compile_time, recipe_probe as probe, scan_scaling
+from snntd3_jax.cli import train
 
 
-@pytest.fixture
-def compile_time(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    return importlib.import_module("compile_time")
-
-
-def test_levers_and_variants_become_flags_and_typed_overrides(compile_time):
+def test_levers_and_variants_become_flags_and_typed_overrides():
     parser = argparse.ArgumentParser()
     args = argparse.Namespace(lever=["all"], variant=["mine=--xla_gpu_autotune_level=2|time_loop=scan,share_env_step=true"],
                               set="num_envs=4,tau=0.01")
@@ -34,14 +28,14 @@ def test_levers_and_variants_become_flags_and_typed_overrides(compile_time):
         compile_time.parse_overrides("num_envs=four")
 
 
-def test_an_unknown_xla_flag_fails_its_variant_only(compile_time, tmp_path):
+def test_an_unknown_xla_flag_fails_its_variant_only(tmp_path):
     result = compile_time.main(["--variant", "bogus=--xla_no_such_flag_snntd3=1", "--json", str(tmp_path / "c.json")])
     (row,) = result["rows"]
     assert row["variant"] == "bogus" and "error" in row and "xla_no_such_flag_snntd3" in row["error"]
     assert (tmp_path / "c.json").is_file()
 
 
-def test_table_gives_the_run_time_cost_against_the_first_variant(compile_time):
+def test_table_gives_the_run_time_cost_against_the_first_variant():
     def row(name, chunk_s):
         return {"variant": name, "phase": "cold", "trace_s": {"a": 1.0}, "lower_s": {"a": 2.0},
                 "compile_s": {"init": 1.0, "chunk": 2.0, "evaluate": 3.0}, "total_s": 9.0, "chunk_s": chunk_s,
@@ -51,25 +45,20 @@ def test_table_gives_the_run_time_cost_against_the_first_variant(compile_time):
     assert "| slow | cold | 1.0 | 2.0 |" in text and "+25.0%" in text and "| x | cold | exit code 1 |" in text
 
 
-def test_recipe_candidates_are_valid_train_options(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    monkeypatch.syspath_prepend(str(ROOT))
-    probe = importlib.import_module("recipe_probe")
-    train = importlib.import_module("train")
+def test_recipe_candidates_are_valid_train_options():
     assert "default" in probe.CANDIDATES and len(probe.CANDIDATES) >= 4
     for name, options in probe.CANDIDATES.items():
         config = train.config_from_args(train.build_parser().parse_args(options + ["--stop-success", "0.95"]))
         assert config.run.stop_success == 0.95, name
     last = train.config_from_args(train.build_parser().parse_args(probe.CANDIDATES["n3_1024_noise_ln512_norm"]))
-    assert (last.num_envs, last.n_step, last.critic_layer_norm, last.obs_normalization) == (1024, 3, True, True)
-    assert last.exploration_range and last.critic_hidden_sizes == (512, 512)
+    assert (last.env.num_envs, last.td3.n_step, last.network.critic_layer_norm, last.network.obs_normalization) == (
+        1024, 3, True, True)
+    assert last.td3.exploration_range and last.network.critic_hidden_sizes == (512, 512)
     with pytest.raises(SystemExit):
         probe.main(["--candidate", "no_such_recipe"])
 
 
 def test_a_candidates_xla_flags_reach_its_process_only(monkeypatch, tmp_path):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    probe = importlib.import_module("recipe_probe")
     seen = {}
 
     def fake_run(cmd, env, **kwargs):  # stands in for train.py: records the environment it got
@@ -86,16 +75,74 @@ def test_a_candidates_xla_flags_reach_its_process_only(monkeypatch, tmp_path):
     assert no_triton == "--xla_caller_flag=1 --xla_gpu_enable_triton_gemm=false" and row["xla_flags"] == no_triton
 
 
-def test_a_scan_takes_a_candidates_config_and_the_options_given_beside_it(monkeypatch):
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
-    scan = importlib.import_module("scan_scaling")
+def test_a_scan_takes_a_candidates_config_and_the_options_given_beside_it():
     options = dict(candidate=None, num_envs=None, iters_per_chunk=None, actor=None, warmup_steps=None,
                    network_precision=None)
-    plain = scan.base_config(argparse.Namespace(**options))
+    plain = scan_scaling.base_config(argparse.Namespace(**options))
     assert (plain.env.num_envs, plain.program.iters_per_chunk, plain.td3.n_step, plain.program.triton_gemm) == (256, 50, 1, True)
-    fast = scan.base_config(argparse.Namespace(**{**options, "candidate": "fast"}))
+    fast = scan_scaling.base_config(argparse.Namespace(**{**options, "candidate": "fast"}))
     assert (fast.env.num_envs, fast.td3.batch_size, fast.td3.n_step, fast.program.network_precision, fast.program.triton_gemm) == (1024, 4096, 3, "default", False)
-    smaller = scan.base_config(argparse.Namespace(**{**options, "candidate": "fast", "num_envs": 8}))
+    smaller = scan_scaling.base_config(argparse.Namespace(**{**options, "candidate": "fast", "num_envs": 8}))
     assert smaller.env.num_envs == 8 and smaller.td3.batch_size == 4096 and smaller.td3.exploration_range
     with pytest.raises(SystemExit, match="unknown candidate"):
-        scan.base_config(argparse.Namespace(**{**options, "candidate": "no_such_recipe"}))
+        scan_scaling.base_config(argparse.Namespace(**{**options, "candidate": "no_such_recipe"}))
+
+
+def _fake_programs(seconds_per_chunk, env_steps_per_chunk=100):
+    """Programs whose chunk sleeps its given seconds and counts env steps: the run driver's view, no compile."""
+    import time
+    import types
+
+    import numpy as np
+
+    from snntd3_jax.training.trainer import ChunkMetrics
+
+    calls = []
+
+    def chunk(state, hp):
+        time.sleep(seconds_per_chunk[min(len(calls), len(seconds_per_chunk) - 1)])
+        calls.append(state)
+        zero = np.float32(0.0)
+        return state + 1, ChunkMetrics(zero, zero, zero, np.int32(0), zero, zero, zero, zero,
+                                       np.int64((state + 1) * env_steps_per_chunk), np.bool_(True))
+
+    return types.SimpleNamespace(chunk=chunk), calls
+
+
+def test_the_chunk_timer_leaves_the_warm_up_and_the_untimed_chunks_out():
+    from benchmarks.chunk_timing import ChunkTimer, time_chunks
+    from tests.helpers import tiny_config
+
+    # 100 env steps a chunk, warm-up 250: chunks 1-3 start at 0, 100, 200 steps, chunk 4 at 300
+    slow, fast = 0.05, 0.0
+    programs, calls = _fake_programs([slow, slow, slow, slow, fast])
+    timer = ChunkTimer(repeats=3, untimed=1, after_steps=250)
+    finished = time_chunks(programs, 0, tiny_config(total_steps=16), None, timer)
+    assert len(calls) == 3 + 1 + 3 and finished.stop_reason == "timed 3 chunks"  # not the config's 16 steps
+    assert len(timer.times) == 3 and max(timer.times) < slow / 2 and timer.finite
+    programs, calls = _fake_programs([slow, fast])
+    timer = ChunkTimer(repeats=2, untimed=1)  # no warm-up to leave: one untimed chunk, then two timed
+    time_chunks(programs, 0, tiny_config(), None, timer)
+    assert len(calls) == 3 and len(timer.times) == 2 and max(timer.times) < slow / 2
+    assert min(timer.times) <= timer.median_s <= max(timer.times)
+
+
+def test_compile_events_name_each_program_as_compile_programs_lowers_it():
+    """The durations JAX reports, attributed as compile_time.py's worker does, on two tiny programs
+    compiled the way compile_programs compiles (traced and lowered in turn, XLA in threads)."""
+    import jax
+    import jax.numpy as jnp
+
+    from snntd3_jax.training.programs import compile_concurrently
+
+    events = compile_time.CompileEvents()
+    x = jnp.ones((8, 8))
+    with events:
+        jax.eval_shape(lambda v: v * 2, x)  # a shape trace before the programs, as compile_programs makes
+        compile_concurrently({"chunk": (jax.jit(lambda v: jnp.sin(v) @ v), (x,)), "init": (jax.jit(jnp.cos), (x,))})
+    jax.jit(jnp.tanh).lower(x).compile()  # after the block: not recorded
+    stages = events.by_program(("chunk", "init"))
+    assert set(stages) == {"trace_s", "lower_s", "compile_s"}
+    for stage in stages.values():
+        assert set(stage) == {"chunk", "init"} and all(s >= 0 for s in stage.values())
+    assert sum(event == compile_time.CompileEvents.LOWER for event, _, _ in events.events) == 2

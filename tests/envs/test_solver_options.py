@@ -7,16 +7,11 @@ start (benchmarks/env_throughput.py's accuracy line). Two iterations with warm s
 0.58 mm mean gap and 51 mm at worst, which these bounds reject.
 """
 
-from tests.helpers import ROOT
-import importlib
-from pathlib import Path
-
-BENCHMARKS = ROOT / "benchmarks"
+from benchmarks.env_throughput import accuracy_gap
 
 
-def test_fingertip_gap_to_default_solver_options_is_small(monkeypatch):
-    monkeypatch.syspath_prepend(str(BENCHMARKS))
-    gap = importlib.import_module("env_throughput").accuracy_gap(episodes=20, steps=500)
+def test_fingertip_gap_to_default_solver_options_is_small():
+    gap = accuracy_gap(episodes=20, steps=500)
     assert gap["steps_with_contact_fraction"] > 0.2, "the episodes should exercise the contacts"
     assert gap["fingertip_gap_mm_mean"] < 0.3
     assert gap["fingertip_gap_mm_max"] < 15.0

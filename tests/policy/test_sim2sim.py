@@ -1,14 +1,13 @@
 """Sim-to-sim (snntd3_jax/policy/sim2sim.py): the same episodes on MJX and classic MuJoCo."""
 
-from pathlib import Path
-
-from tests.helpers import ROOT
 import numpy as np
 import pytest
 
+from benchmarks import sim2sim_table as cli
 from envs import Reacher3DEnv, task
 from snntd3_jax.policy import sim2sim
 from snntd3_jax.policy.loader import load_policy
+from tests.helpers import ROOT
 
 RELEASED = ROOT / "checkpoints" / "reacher3d_snn"
 EPISODES, LENGTH = 3, 12
@@ -77,29 +76,17 @@ def test_agreement_counts_add_up(result):
     assert set(summary["observation_divergence"]["by_step"]) == {"0", "1", "10"}
 
 
-def _cli(monkeypatch):
-    import importlib.util
-
-    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))  # its _tables
-    spec = importlib.util.spec_from_file_location("sim2sim_cli", ROOT / "benchmarks" / "sim2sim.py")
-    cli = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(cli)
-    return cli
-
-
-def test_cli_bad_checkpoint_is_one_line(tmp_path, capsys, monkeypatch):
-    cli = _cli(monkeypatch)
+def test_cli_bad_checkpoint_is_one_line(tmp_path, capsys):
     assert cli.main(["--checkpoint", str(tmp_path / "none"), "--episodes", "2"]) == 2
     err = capsys.readouterr().err.strip()
     assert "checkpoint not found" in err and "\n" not in err
     assert cli.main(["--checkpoint", str(RELEASED), "--episodes", "0"]) == 2
 
 
-def test_cli_json_is_small_and_renders_its_figures(result, monkeypatch):
+def test_cli_json_is_small_and_renders_its_figures(result):
     """What --json keeps: the summary and one 0/1 character per episode and flag, no observations."""
     import json
 
-    cli = _cli(monkeypatch)
     summary = {**result.summary(), "per_episode": cli.episode_flags(result)}
     flags = summary["per_episode"]
     assert flags["mjx_held"] == "".join("1" if h else "0" for h in result.mjx.held)
