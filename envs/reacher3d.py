@@ -164,7 +164,7 @@ class Reacher3D:
         elbow-up pose nearest their target); ``unrolled_linalg``: trace ``mjx.step`` with MJX's
         dense Cholesky factor and solve written out as fused arithmetic
         (``small_linalg.unrolled_cholesky``; the default, 1.4x the env steps/s at 256 and 4,096
-        envs on an H200, benchmarks/RESULTS.md section 1) or, with False, as library calls
+        envs on an H200, benchmarks/pages/env.md) or, with False, as library calls
         (cuSOLVER/cuBLAS on a GPU): the same physics to float32 rounding."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
