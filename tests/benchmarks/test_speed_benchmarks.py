@@ -146,3 +146,19 @@ def test_compile_events_name_each_program_as_compile_programs_lowers_it():
     for stage in stages.values():
         assert set(stage) == {"chunk", "init"} and all(s >= 0 for s in stage.values())
     assert sum(event == compile_time.CompileEvents.LOWER for event, _, _ in events.events) == 2
+
+
+def test_a_scan_of_tiny_members_compiles_and_times_through_the_product():
+    """scan_scaling.py end to end on the CPU: compile_programs(SweepMembers(4)) and the run driver's chunks.
+
+    Four members of tiny_config, as tests/training/test_sweep.py compiles them (one cached program)."""
+    from tests.helpers import tiny_config
+
+    base = tiny_config()
+    programs, keys, hp = scan_scaling.compile_members(base, 4)
+    row = scan_scaling.measure(base, 4, programs, keys, hp, repeats=2)
+    assert row["members"] == 4 and row["finite"] and row["compile_s"] == programs.compile_s > 0
+    iters, envs = base.program.iters_per_chunk, base.env.num_envs
+    assert row["env_steps_per_s_total"] == 4 * iters * envs / row["chunk_s"]
+    assert row["updates_per_s_total"] == 4 * iters * base.td3.updates_per_iter / row["chunk_s"]
+    assert 0 < row["memory_per_member_mib"] < 64  # a tiny state, its replay buffer and the chunk's temporaries
