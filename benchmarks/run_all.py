@@ -70,6 +70,8 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
         help="peers stage: train.py options for our contenders instead of the defaults")
     add("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     add("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
+    add("--candidates", nargs="+", default=[], metavar="LABEL=PATH",
+        help="posture and following stages: policies to score beside the release, in the same call")
     add("--broad-dir", default=None,
         help="broad stage: a folder of BROAD .hdf5 trials (Laidig et al. 2021; the stage is skipped without it)")
 

@@ -27,7 +27,7 @@ from typing import Callable
 
 from benchmarks import (
     classic_step, cli_runs, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
-    headlines, imu_broad, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
+    following, headlines, imu_broad, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
     sim2sim_table, train_throughput,
 )
 from benchmarks.runner import load_json, python_command, run_command, script_run
@@ -174,6 +174,19 @@ def run_sim2sim(args, out: Path) -> None:
                        "--json", out / "sim2sim.json"), out, "sim2sim")
 
 
+def _policies(args) -> list[str]:
+    """--checkpoint options for the release and run_all's --candidates, in that order."""
+    return [w for policy in (f"release={CHECKPOINT}", *args.candidates) for w in ("--checkpoint", policy)]
+
+
+def run_posture(args, out: Path) -> None:
+    run_command(_bench("posture_trap.py", *_policies(args), "--json", out / "posture.json"), out, "posture")
+
+
+def run_following(args, out: Path) -> None:
+    run_command(_bench("following.py", *_policies(args), "--json", out / "following.json"), out, "following")
+
+
 def run_broad(args, out: Path) -> None:
     if args.broad_dir is None or not Path(args.broad_dir).is_dir():
         print(f"  broad: skipped, no folder of BROAD trials (--broad-dir {args.broad_dir or 'DIR'})", flush=True)
@@ -232,9 +245,10 @@ STAGES: dict[str, Stage] = _registry(
           headline=headlines.recipe, output=recipe_name, page="recipe", opt_in=True),
     Stage("peers", "peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
           "only when named)", run_peers, peers.render_markdown, headline=headlines.peers, page="peers", opt_in=True),
-    script_stage("posture", posture_trap, "posture_trap.py: the released SAN on high targets from the elbow-up "
-                 "posture and from rest", "--checkpoint", f"release={CHECKPOINT}", "--json", "{json}",
-                 page="posture", headline=headlines.posture),
+    Stage("posture", "posture_trap.py: the release (and --candidates) on high targets from the elbow-up posture and "
+          "from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, page="posture"),
+    Stage("following", "following.py: the release (and --candidates) following gliding and jumping targets on MJX",
+          run_following, following.render_markdown, page="posture"),
     Stage("broad", "imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
           imu_broad.render_markdown, headline=headlines.broad, page="broad"),
 )
