@@ -24,7 +24,6 @@ from __future__ import annotations
 import mujoco
 
 import envs
-from envs._mjx import mjx
 
 FLAGS = {
     "sensor": mujoco.mjtDisableBit.mjDSBL_SENSOR,
@@ -78,12 +77,12 @@ def make_env(opts: dict) -> envs.Reacher3D:
     """A Reacher3D (touch sensor off, as it ships; ``on=sensor`` turns it on) with ``opts`` applied.
 
     With physics=only its step is mjx.step alone; linalg=library builds it with
-    ``unrolled_linalg=False``.
+    ``unrolled_linalg=False``; reset=whole selects all of mjx.Data at an automatic reset.
     """
-    env = envs.Reacher3D(unrolled_linalg=opts.get("linalg", "unrolled") == "unrolled")
+    env = envs.Reacher3D(unrolled_linalg=opts.get("linalg", "unrolled") == "unrolled",
+                         reset_fields="all" if opts.get("reset") == "whole" else "inputs")
     apply_options(env.mj_model, opts)
-    env.model = mjx.put_model(env.mj_model)
-    env._blank = mjx.make_data(env.model)
+    env.refresh_model()
     if opts.get("physics") == "only":
         def physics_step(state, action):
             return state.replace(data=env.physics_step(state.data.replace(ctrl=action)), reward=state.data.qpos[0])

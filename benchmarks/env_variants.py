@@ -27,8 +27,6 @@ from __future__ import annotations
 import argparse
 
 import jax
-import jax.numpy as jnp
-from envs import reacher3d
 from benchmarks._tables import markdown_table, ratio, show_and_save
 from benchmarks.env_options import make_env, parse_options
 from benchmarks.env_throughput import time_mjx
@@ -82,10 +80,7 @@ def main() -> None:
     variants = [(spec, parse_options(spec)) for spec in (args.variant or ["", "solver=cg", "off=sensor"])]
     jax.config.update("jax_default_matmul_precision", "highest")
     rows = []
-    inputs_only = reacher3d._select
-    whole = lambda finished, fresh, stepped: jax.tree.map(lambda a, b: jnp.where(finished, a, b), fresh, stepped)  # noqa: E731
     for spec, v in variants:
-        reacher3d._select = whole if v.get("reset") == "whole" else inputs_only
         env = make_env(v)
         for n in args.envs:
             r = time_mjx(env, n, args.steps, args.repeats, unroll=int(v.get("unroll", 1)))
@@ -93,7 +88,6 @@ def main() -> None:
                      ls_iterations=int(env.mj_model.opt.ls_iterations))
             rows.append(r)
             print(r, flush=True)
-    reacher3d._select = inputs_only
     results = {"device": jax.devices()[0].device_kind, "rows": rows}
     print(f"\n{results['device']}")
     show_and_save(results, render_markdown, args.json)

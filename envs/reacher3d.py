@@ -128,9 +128,15 @@ _DATA_INPUTS = ("time", "qpos", "qvel", "act", "history", "qacc_warmstart", "plu
                 "qfrc_applied", "xfrc_applied", "eq_active", "mocap_pos", "mocap_quat", "userdata")
 
 
-def _select(finished: jax.Array, fresh: EnvState, stepped: EnvState) -> EnvState:
-    """``fresh`` where ``finished`` else ``stepped``; of mjx.Data only the input fields."""
+RESET_FIELDS = ("inputs", "all")
+
+
+def select_reset(finished: jax.Array, fresh: EnvState, stepped: EnvState, fields: str = "inputs") -> EnvState:
+    """``fresh`` where ``finished`` else ``stepped``. Of mjx.Data, ``fields="inputs"`` selects only the
+    input fields (the rest is recomputed from them by the next step), ``"all"`` every field."""
     where = lambda a, b: jnp.where(finished, a, b)  # noqa: E731
+    if fields == "all":
+        return jax.tree.map(where, fresh, stepped)
     data = stepped.data.replace(**{f: where(getattr(fresh.data, f), getattr(stepped.data, f)) for f in _DATA_INPUTS})
     rest = jax.tree.map(where, fresh.replace(data=None), stepped.replace(data=None))
     return rest.replace(data=data)
@@ -154,6 +160,7 @@ class Reacher3D:
         target_elevation: str = "volume",
         start_poses: str = "task",
         unrolled_linalg: bool = True,
+        reset_fields: str = "inputs",
     ):
         """``target_motion``: "fixed", "jumps" or "glides" (module docstring); ``dwell_steps``
         and ``glide_steps``: inclusive (low, high) step ranges, drawn uniformly, of the target's
@@ -165,7 +172,9 @@ class Reacher3D:
         dense Cholesky factor and solve written out as fused arithmetic
         (``small_linalg.unrolled_cholesky``; the default, 1.4x the env steps/s at 256 and 4,096
         envs on an H200, benchmarks/pages/env.md) or, with False, as library calls
-        (cuSOLVER/cuBLAS on a GPU): the same physics to float32 rounding."""
+        (cuSOLVER/cuBLAS on a GPU): the same physics to float32 rounding; ``reset_fields``: what an
+        automatic reset selects of mjx.Data, its input fields ("inputs", the default, as fast) or
+        all of them ("all"; ``select_reset``)."""
         if episode_length < 1:
             raise ValueError(f"episode_length must be >= 1, got {episode_length}")
         if not success_radius > 0:
@@ -176,6 +185,8 @@ class Reacher3D:
             raise ValueError(f"target_elevation must be one of {', '.join(task.TARGET_ELEVATIONS)}, got {target_elevation!r}")
         if start_poses not in task.START_POSES:
             raise ValueError(f"start_poses must be one of {', '.join(task.START_POSES)}, got {start_poses!r}")
+        if reset_fields not in RESET_FIELDS:
+            raise ValueError(f"reset_fields must be one of {', '.join(RESET_FIELDS)}, got {reset_fields!r}")
         for name, (low, high) in (("dwell_steps", dwell_steps), ("glide_steps", glide_steps)):
             if not 1 <= int(low) <= int(high):
                 raise ValueError(f"{name} must be (low, high) with 1 <= low <= high, got {(low, high)}")
@@ -183,14 +194,19 @@ class Reacher3D:
         self.target_elevation = target_elevation
         self.start_poses = start_poses
         self.unrolled_linalg = bool(unrolled_linalg)
+        self.reset_fields = reset_fields
         self.dwell_steps = (int(dwell_steps[0]), int(dwell_steps[1]))
         self.glide_steps = (int(glide_steps[0]), int(glide_steps[1]))
         self.mj_model = load_model(xml_path)
         if not sensors:
             self.mj_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
-        self.model = mjx.put_model(self.mj_model)
         self.episode_length = int(episode_length)
         self.success_radius = float(success_radius)
+        self.refresh_model()
+
+    def refresh_model(self) -> None:
+        """Puts ``mj_model`` on the device again, after its options were changed (e.g. the solver)."""
+        self.model = mjx.put_model(self.mj_model)
         self._blank = mjx.make_data(self.model)
 
     # -- construction ------------------------------------------------------------------
@@ -336,7 +352,7 @@ class Reacher3D:
             metrics=metrics,
             key=key,
         )
-        after = _select(finished, self.reset(reset_key), stepped)
+        after = select_reset(finished, self.reset(reset_key), stepped, self.reset_fields)
         return after.replace(
             final_obs=stepped.final_obs,
             reward=reward,

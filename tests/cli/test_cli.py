@@ -1,12 +1,10 @@
 """End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
 
-import dataclasses
 import importlib.util
 import json
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import jax
 import numpy as np

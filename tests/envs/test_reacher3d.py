@@ -51,13 +51,12 @@ def test_random_actions_over_several_episodes_no_nan_and_auto_reset():
     assert not np.allclose(np.asarray(state.target), first_target)
 
 
-def test_automatic_reset_of_input_fields_only_changes_nothing(monkeypatch):
+def test_automatic_reset_of_input_fields_only_changes_nothing():
     """The automatic reset selects only mjx.Data's input fields; over episodes with resets and
     floor contacts it must give exactly what a select over all of mjx.Data gives."""
-    from envs import reacher3d
 
-    def rollout():
-        env = envs.Reacher3D(episode_length=9)
+    def rollout(fields="inputs"):
+        env = envs.Reacher3D(episode_length=9, reset_fields=fields)
         state = jax.vmap(lambda q, t: env.reset_to(q, jnp.zeros(3), t))(
             jnp.array([[0.3, -1.2, 2.0], [0.0, 0.4, 0.3]]), jnp.array([[0.1, 0.05, 0.12], [0.12, 0.0, 0.1]]))
         actions = jax.random.uniform(jax.random.PRNGKey(4), (30, 2, 3), minval=-1, maxval=1)
@@ -70,9 +69,7 @@ def test_automatic_reset_of_input_fields_only_changes_nothing(monkeypatch):
 
     final, (obs, done) = rollout()
     assert np.asarray(done).sum() == 6  # three resets per env
-    whole = lambda finished, fresh, stepped: jax.tree.map(lambda a, b: jnp.where(finished, a, b), fresh, stepped)  # noqa: E731
-    monkeypatch.setattr(reacher3d, "_select", whole)
-    final_ref, (obs_ref, _) = rollout()
+    final_ref, (obs_ref, _) = rollout("all")
     np.testing.assert_array_equal(obs, obs_ref)
     np.testing.assert_array_equal(final.data.qpos, final_ref.data.qpos)
     np.testing.assert_array_equal(final.data.qvel, final_ref.data.qvel)

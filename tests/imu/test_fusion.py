@@ -2,7 +2,6 @@
 
 from tests.helpers import DATA
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest

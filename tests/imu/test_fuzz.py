@@ -8,7 +8,6 @@ mapping, trials) in-process; the SAN replay runs for a few (the CLI tests run ot
 
 import importlib.util
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest

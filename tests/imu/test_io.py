@@ -5,7 +5,6 @@ the problem, or be bridged explicitly with a warning in the recording.
 """
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -5,7 +5,6 @@ noise) in four layouts of common Myo recorders; they must all read to the same s
 """
 
 import os
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -1,8 +1,5 @@
 """The distributional (C51) critic option: the projection, the TD target, the losses, learning."""
 
-import dataclasses
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp

@@ -1,6 +1,5 @@
 """TD3 on hand-made batches and probe problems whose Q-values are known in closed form."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp

@@ -1,11 +1,9 @@
 """The executable cache: round trip, what it refuses to unpickle, what its key depends on, a warm run."""
 
-import dataclasses
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp

@@ -1,6 +1,5 @@
 """The compile-time options trace the same computation: scan and unrolled loops agree."""
 
-import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -74,8 +73,6 @@ def test_loop_options_are_checked():
 
 @pytest.mark.slow
 def test_shared_env_step_gives_the_same_chunk():
-    import sys
-    from pathlib import Path
     from tests.helpers import tiny_config
 
     from snntd3_jax.training.trainer import SharedStepEnv, make_train

@@ -1,7 +1,5 @@
 """The FastTD3-recipe options of TrainConfig do what their docstrings say."""
 
-import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
