@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,16 @@ import numpy as np
 
 class CheckpointError(ValueError):
     """A checkpoint, policy or config file that is missing, foreign or broken; the message is one line."""
+
+
+class WriteFailed(RuntimeError):
+    """A run's file that could not be written (a full disk, a lost mount); the message is one line
+    and says what survived."""
+
+
+def note(message: str) -> None:
+    """Prints a one-line remark about files read (not an error) to stderr."""
+    print(f"note: {message}", file=sys.stderr)
 
 
 def first_line(err: BaseException) -> str:

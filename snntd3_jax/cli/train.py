@@ -185,7 +185,7 @@ def _sweep(config: TrainConfig, args: argparse.Namespace) -> int:
 def _train(config: TrainConfig, args: argparse.Namespace) -> int:
     import jax
 
-    from snntd3_jax.files import CheckpointError
+    from snntd3_jax.files import CheckpointError, WriteFailed
     from snntd3_jax.training.run_dir import TrainingDiverged, clear_run, run_training
 
     run_dir = args.resume or args.out or Path("runs") / f"{config.network.actor}_seed{config.run.seed}"
@@ -206,7 +206,7 @@ def _train(config: TrainConfig, args: argparse.Namespace) -> int:
     try:
         summary = run_training(config, run_dir, resume=args.resume is not None, devices=args.devices,
                                executable_cache=executables)
-    except TrainingDiverged as err:
+    except (TrainingDiverged, WriteFailed) as err:
         print(f"{PROG}: training stopped: {err}", file=sys.stderr)
         return 3
     except (CheckpointError, ValueError) as err:

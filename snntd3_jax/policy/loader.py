@@ -3,7 +3,8 @@
 ``load_policy(path)`` accepts a policy directory (``policy.json`` + ``actor/``), a run
 directory (``config.json`` + ``checkpoints/``; the latest checkpoint's actor) or one step of
 it, and returns a ``Policy``: the deterministic actor as a jitted JAX function and as a plain
-numpy forward pass of the same weights.
+numpy forward pass of the same weights. Every file is checked against its checksums before it
+is read (snntd3_jax.checksums), so a damaged copy is refused in one line instead of evaluated.
 """
 
 from __future__ import annotations
@@ -16,14 +17,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from snntd3_jax.checkpoints import RunCheckpoints, read_config
+from snntd3_jax import checksums
+from snntd3_jax.checkpoints import ACTOR_ITEMS, RunCheckpoints, read_config
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.files import CheckpointError
+from snntd3_jax.files import CheckpointError, note
 from snntd3_jax.learner import normalization
 from snntd3_jax.learner.encoding import two_neuron_encode
 from snntd3_jax.learner.networks import make_actor
 from snntd3_jax.learner.spiking import NeuronParams
-from snntd3_jax.policy.files import read_policy_meta, restore_policy_params
+from snntd3_jax.policy.files import (check_finite, check_policy_files, interrupted_swap, read_policy_meta,
+                                     restore_policy_params)
 
 
 @dataclasses.dataclass
@@ -32,6 +35,7 @@ class Policy:
     params: Any  # flax parameters of the actor
     source: str  # where it was loaded from
     info: dict
+    verified: bool = False  # its files matched their checksums (False: written before checksums were added)
 
     def __post_init__(self):
         c = self.config
@@ -118,28 +122,56 @@ def template_params(config: TrainConfig):
     return module.init(jax.random.PRNGKey(0), jnp.zeros((1, 18), jnp.float32), NeuronParams.default())
 
 
-def load_policy(path: str | Path) -> Policy:
-    """Loads the actor from a policy, run or step directory; one-line ``CheckpointError`` otherwise."""
+def load_policy(path: str | Path, echo: Callable[[str], None] = note) -> Policy:
+    """Loads the actor from a policy, run or step directory; one-line ``CheckpointError`` otherwise.
+
+    The files are checked against their checksums before they are read (``Policy.verified``);
+    a policy or checkpoint written before checksums were added loads with a line through
+    ``echo`` saying so. A run directory gives its newest checkpoint that checks out.
+    """
     path = Path(path)
+    if not path.exists() and (swapped := interrupted_swap(path.absolute())) is not None:
+        echo(f"{path} is missing: a write that was cut short left {swapped.name}; loading that")
+        path = swapped
     if not path.exists():
         raise CheckpointError(f"checkpoint not found: {path}")
     if not path.is_dir():
         raise CheckpointError(f"checkpoint must be a directory: {path}")
-    if (path / "policy.json").is_file():
-        meta = read_policy_meta(path)
-        config = read_config(path / "policy.json")
-        params = restore_policy_params(path, template_params(config))
-        return Policy(config=config, params=params, source=str(path), info=meta.get("info", {}))
+    if (path / "policy.json").exists() or checksums.lists(path, "policy.json"):  # its checksums say what is missing
+        return _load_policy_dir(path, echo)
     step = None
     run_dir = path
     if not (path / "config.json").is_file() and (path.parent.parent / "config.json").is_file() and path.name.isdigit():
         run_dir, step = path.parent.parent, int(path.name)
     if (run_dir / "config.json").is_file() and (run_dir / "checkpoints").is_dir():
-        config = read_config(run_dir / "config.json")
-        checkpoints = RunCheckpoints(run_dir, read_only=True)
-        try:
-            params, meta = checkpoints.restore_actor(template_params(config), step)
-        finally:
-            checkpoints.close()
-        return Policy(config=config, params=params, source=str(path), info=meta)
+        return _load_run_step(run_dir, step, path, echo)
     raise CheckpointError(f"not a snntd3_jax checkpoint: {path} (no policy.json, and no config.json with checkpoints/)")
+
+
+def _load_run_step(run_dir: Path, step: int | None, path: Path, echo: Callable[[str], None]) -> Policy:
+    """The actor of ``step`` of a run (default: its newest that checks out), with the config that
+    step was trained with (the run's config.json for steps written before it was kept)."""
+    checkpoints = RunCheckpoints(run_dir, read_only=True)
+    try:
+        if step is None:
+            step, verified, _ = checkpoints.newest_good_step(echo, items=ACTOR_ITEMS)
+        elif step not in checkpoints.steps():
+            raise CheckpointError(f"no checkpoint {step} in {checkpoints.directory}")
+        elif not (verified := checkpoints.check_step(step, ACTOR_ITEMS)):
+            echo(checkpoints.unchecked(step))
+        config = checkpoints.trained_config(step) or read_config(run_dir / "config.json")
+        params, meta = checkpoints.restore_actor(template_params(config), step, check=False)
+    finally:
+        checkpoints.close()
+    check_finite(params, path)
+    return Policy(config=config, params=params, source=str(path), info=meta, verified=verified)
+
+
+def _load_policy_dir(path: Path, echo: Callable[[str], None]) -> Policy:
+    verified = check_policy_files(path)
+    if not verified:
+        echo(f"{path} carries no checksums (written before they were added): its files cannot be checked for damage")
+    meta = read_policy_meta(path)
+    config = read_config(path / "policy.json")
+    params = restore_policy_params(path, template_params(config))
+    return Policy(config=config, params=params, source=str(path), info=meta.get("info", {}), verified=verified)

@@ -19,7 +19,6 @@ figure for a run's policy.
 from __future__ import annotations
 
 import csv
-import shutil
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -28,8 +27,9 @@ from typing import Any, Callable
 import jax
 
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.policy.files import export_policy, jsonable
 from snntd3_jax.checkpoints import RunCheckpoints
+from snntd3_jax.files import WriteFailed, first_line, jsonable, write_text_atomic
+from snntd3_jax.policy.files import export_policy
 from snntd3_jax.training.driver import ChunkReport, Hook, Run, timed
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
@@ -115,18 +115,12 @@ class Evaluator(Hook):
             run.request_stop(f"evaluation: reached and held both >= {cfg.stop_success}{checked} (lowest {success:.3f})")
 
 
-def replace_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict[str, Any]) -> None:
-    """Writes the policy beside ``policy_dir`` first, then swaps it in, so that a crash mid-write
-    leaves the previous one (or its replacement) whole."""
-    fresh = policy_dir.with_name(policy_dir.name + ".partial")
-    stale = policy_dir.with_name(policy_dir.name + ".old")
-    for leftover in (fresh, stale):
-        shutil.rmtree(leftover, ignore_errors=True)
-    export_policy(fresh, config, actor_params, info=info)
-    if policy_dir.exists():
-        policy_dir.rename(stale)
-    fresh.rename(policy_dir)
-    shutil.rmtree(stale, ignore_errors=True)
+def write_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict[str, Any]) -> None:
+    """``export_policy`` (which swaps the new policy in whole), with a failure as one ``WriteFailed`` line."""
+    try:
+        export_policy(policy_dir, config, actor_params, info=info)
+    except Exception as err:  # orbax and the file system raise many types
+        raise WriteFailed(f"cannot write the policy {policy_dir}: {first_line(err)}; the previous one is kept") from None
 
 
 class BestPolicy(Hook):
@@ -142,7 +136,7 @@ class BestPolicy(Hook):
             return
         run.meta["best_eval"] = record
         with timed(run.phases, "write_s"):  # on this thread: orbax's saves must not overlap
-            replace_policy(self.policy_dir, run.config, run.state.learner.actor_params, {"best_eval": record})
+            write_policy(self.policy_dir, run.config, run.state.learner.actor_params, {"best_eval": record})
 
 
 class Background:
@@ -201,6 +195,8 @@ class CsvLog(Hook):
 
     def start(self, run: Run) -> None:
         new = not (self.append and self.path.is_file())
+        if not new:
+            keep_rows_up_to(self.path, run.chunk)
         self.file = open(self.path, "w" if new else "a", newline="")
         self.csv = csv.DictWriter(self.file, fieldnames=LOG_FIELDS, extrasaction="ignore", restval="")
         if new:
@@ -235,6 +231,23 @@ class CsvLog(Hook):
             self.file.close()
             self.file = None
             self.background.submit(self._close_tensorboard)
+
+
+def keep_rows_up_to(path: Path, chunk: int) -> None:
+    """Drops the rows of ``log.csv`` after ``chunk`` (those of chunks a resumed run does again) and a
+    last row cut short by a write that did not finish; rewrites the file only if it drops any."""
+    with open(path, newline="") as f:
+        lines = f.read().splitlines(keepends=True)
+    if not lines:
+        return
+    kept = [lines[0]]
+    for line in lines[1:]:
+        row = next(csv.reader([line]), [])
+        whole = line.endswith("\n") and len(row) == len(LOG_FIELDS)
+        if whole and row[0].isdigit() and int(row[0]) <= chunk:
+            kept.append(line)
+    if len(kept) < len(lines):
+        write_text_atomic(path, "".join(kept))
 
 
 def _plain(row: dict[str, Any]) -> dict[str, Any]:
@@ -278,18 +291,22 @@ def progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
 
 
 class Checkpointer(Hook):
-    """Checkpoints by chunks or by wall clock, and the last chunk at the end."""
+    """Checkpoints by chunks or by wall clock, and the last chunk at the end. ``saved_chunk`` is the
+    chunk of the last checkpoint written whole (the one a resumed run would start from)."""
 
     def __init__(self, checkpoints: RunCheckpoints):
         self.checkpoints = checkpoints
+        self.saved_chunk: int | None = None
 
     def start(self, run: Run) -> None:
         run.meta["saved_chunk"] = run.chunk
+        self.saved_chunk = run.chunk if run.chunk else None  # a fresh run has no checkpoint yet
         self.saved_at = time.perf_counter()
 
     def _save(self, run: Run) -> None:
-        self.checkpoints.save(run.chunk, run.state, jsonable(run.meta))
+        self.checkpoints.save(run.chunk, run.state, jsonable(run.meta), run.config)
         run.meta["saved_chunk"], self.saved_at = run.chunk, time.perf_counter()
+        self.saved_chunk = run.chunk
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         cfg = run.config.run
@@ -306,5 +323,5 @@ class Checkpointer(Hook):
 
 __all__ = [
     "Background", "BestPolicy", "Checkpointer", "CsvLog", "DivergenceCheck", "Evaluator", "Progress",
-    "TrainingDiverged", "confirmed_score", "eval_key", "progress_line", "replace_policy", "score",
+    "TrainingDiverged", "confirmed_score", "eval_key", "progress_line", "score", "write_policy",
 ]

@@ -9,6 +9,7 @@ checkpoint, and run the driver (``driver.run``) with the hooks that write the di
     checkpoints/<N>/    the full training state every checkpoint_every(_s), and the last chunk
     policy_best/        the actor of the best evaluation so far
     policy/             the actor at the end
+    damaged_checkpoints/  steps a resumed run found damaged, moved out of its way
     summary.json        timings, the evaluations, the first success (written last)
     learning_curve.png  return and success rates against env steps
 """
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -25,21 +27,20 @@ from typing import Any, Callable
 import jax
 import numpy as np
 
-from snntd3_jax.checkpoints import RunCheckpoints, write_config
+from snntd3_jax.checkpoints import DAMAGED, RunCheckpoints, write_config
 from snntd3_jax.config import TrainConfig
-from snntd3_jax.files import jsonable, write_text_atomic
-from snntd3_jax.policy.files import export_policy
+from snntd3_jax.files import WriteFailed, first_line, jsonable, write_text_atomic
 from snntd3_jax.training import runtime, sharding
 from snntd3_jax.training.driver import Hook, Run, run, timed
 from snntd3_jax.training.hooks import (Background, BestPolicy, Checkpointer, CsvLog, DivergenceCheck, Evaluator,
-                                       Progress, TrainingDiverged, tensorboard_writer)
+                                       Progress, TrainingDiverged, tensorboard_writer, write_policy)
 from snntd3_jax.training.programs import DeviceMesh, OneDevice, compile_programs
 from snntd3_jax.training.trainer import make_train
 
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
 # What a run writes into its directory; ``earlier_run`` and ``clear_run`` look for these alone.
 RUN_OUTPUTS = ("config.json", "log.csv", "summary.json", "learning_curve.png", "checkpoints", "tensorboard",
-               "policy", BEST_POLICY)
+               "policy", BEST_POLICY, DAMAGED)
 
 
 def earlier_run(run_dir: str | Path) -> list[str]:
@@ -81,7 +82,7 @@ class RunFiles(Hook):
             "first_success": meta["first_success"],
             "best_eval": meta.get("best_eval"),
         }
-        export_policy(self.run_dir / "policy", run_.config, run_.state.learner.actor_params, info={"trained": summary})
+        write_policy(self.run_dir / "policy", run_.config, run_.state.learner.actor_params, info={"trained": summary})
         self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
         summary["wall_s"] = run_.wall_s()
@@ -95,26 +96,31 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
                  tensorboard: Callable[[Path], Any] = tensorboard_writer) -> dict[str, Any]:
     """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
 
-    ``resume`` continues from the latest checkpoint of ``run_dir``. ``max_chunks`` stops after
-    that many chunks in this call (tests use it to simulate an interruption). ``devices``
-    (default: all) spreads the envs over a device mesh and splits each replayed batch, so that
-    the gradients are averaged across devices (docs/multi_gpu.md); ``num_envs`` and
-    ``batch_size`` are totals. ``executable_cache`` (one device only) loads the compiled
-    programs from it when it has them and stores them when it has not.
+    ``resume`` continues from the newest checkpoint of ``run_dir`` whose files match their
+    checksums (newer ones that do not are moved to damaged_checkpoints/, each said in a line;
+    CheckpointError when none does). ``max_chunks`` stops after that many chunks in this call
+    (tests use it to simulate an interruption). ``devices`` (default: all) spreads the envs over
+    a device mesh and splits each replayed batch, so that the gradients are averaged across
+    devices (docs/multi_gpu.md); ``num_envs`` and ``batch_size`` are totals.
+    ``executable_cache`` (one device only) loads the compiled programs from it when it has them
+    and stores them when it has not. A file that cannot be written (a full disk) stops the run
+    with ``WriteFailed``, one line that says which checkpoint survives.
     """
     wall_start = time.perf_counter()
     runtime.set_triton_gemm(config.program.triton_gemm)  # before the backend starts, or a one-line error
     run_dir = Path(run_dir).resolve()
-    run_dir.mkdir(parents=True, exist_ok=True)
     primary = jax.process_index() == 0  # with several hosts only process 0 writes logs and files
-    if primary:
-        write_config(run_dir, config)
-    trainer, hp, key = make_train(config), config.hyperparams(), jax.random.PRNGKey(config.run.seed)
-    checkpoints = RunCheckpoints(run_dir)
-    background = Background()
-    if primary:
-        background.submit(_import_plotting)  # while the programs compile
+    checkpoints, background = None, Background()
+    checkpointer = None
     try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+        if primary:
+            write_config(run_dir, config)
+        checkpoints = RunCheckpoints(run_dir)
+        resume_step = _resume_step(checkpoints, config, echo) if resume else None
+        trainer, hp, key = make_train(config), config.hyperparams(), jax.random.PRNGKey(config.run.seed)
+        if primary:
+            background.submit(_import_plotting)  # while the programs compile
         mesh = sharding.make_mesh(devices)
         placement = DeviceMesh(mesh) if mesh.devices.size > 1 else OneDevice()
         if isinstance(placement, DeviceMesh) and executable_cache is not None:
@@ -125,23 +131,47 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         with timed(phases, "init_s"):
             state = jax.block_until_ready(programs.init(key, hp))
         meta: dict[str, Any] = {}
-        if resume and checkpoints.latest_step() is not None:
-            state, meta = checkpoints.restore(state)
+        if resume_step is not None:
+            state, meta = checkpoints.restore(state, resume_step, check=False)  # checked by _resume_step
             state = programs.place(state)
             echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
-        elif resume:
-            echo(f"no checkpoint in {run_dir}; starting fresh")
         meta["compile_s"] = meta.get("compile_s", 0.0) + programs.compile_s
         echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
              f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; compiled in "
              f"{programs.compile_s:.1f}s on {mesh.devices.size} x {jax.devices()[0].device_kind}")
         hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard)
+        checkpointer = next((h for h in hooks if isinstance(h, Checkpointer)), None)
         run(programs, state, hooks, config, hp=hp, meta=meta, echo=echo, max_chunks=max_chunks,
             wall_start=wall_start, phases=phases)
         return files.summary if files is not None else {}
+    except (OSError, WriteFailed) as err:
+        saved = checkpointer.saved_chunk if checkpointer is not None else resume_step
+        survivor = (f"the last good checkpoint is chunk {saved}: --resume {run_dir} continues from it"
+                    if saved else "no checkpoint was written yet")
+        raise WriteFailed(f"{first_line(err)}; {survivor}") from None
     finally:
         background.close(check=False)  # after an error: finish what was queued; the error in flight is raised
-        checkpoints.close()
+        if checkpoints is not None:
+            checkpoints.close()
+
+
+def _resume_step(checkpoints: RunCheckpoints, config: TrainConfig, echo: Callable[[str], None]) -> int | None:
+    """The step a resumed run starts from: the newest whose files match their checksums, with the
+    newer ones that do not moved aside (None: no checkpoint, a fresh start). Runs before anything
+    compiles, so that a run with no good checkpoint is refused at once. Says which fields of
+    ``config`` differ from those the step was trained with (options given on resuming, or a
+    config.json changed since)."""
+    if not checkpoints.steps():
+        echo(f"no checkpoint in {checkpoints.run_dir}; starting fresh")
+        return None
+    step, _, damaged = checkpoints.newest_good_step(echo)
+    checkpoints.set_aside(damaged, echo)
+    trained = checkpoints.trained_config(step)
+    if trained is not None and trained != config:
+        before, after = trained.flat(), config.flat()
+        changed = ", ".join(f"{k} {before[k]!r} -> {after[k]!r}" for k in before if before[k] != after[k])
+        echo(f"resuming with a config that differs from the one checkpoint {step} was trained with: {changed}")
+    return step
 
 
 def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bool, background: Background,
@@ -180,7 +210,10 @@ def plot_curve(run_dir: Path) -> None:
     ax_success.set(xlabel="env steps (millions)", ylabel="success rate at the radius", ylim=(0, 1.02))
     ax_success.legend(loc="lower right")
     fig.tight_layout()
-    fig.savefig(run_dir / "learning_curve.png", dpi=110)
+    path = run_dir / "learning_curve.png"
+    partial = path.with_name(f".{path.name}.partial")  # a reader sees the old figure or the new one
+    fig.savefig(partial, dpi=110, format="png")
+    os.replace(partial, path)
 
 
 def _import_plotting() -> None:

@@ -1,5 +1,6 @@
 """End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
 
+import csv
 import dataclasses
 import importlib
 import importlib.util
@@ -13,7 +14,7 @@ import jax
 import numpy as np
 import pytest
 
-from tests.helpers import tiny_config
+from tests.helpers import DiskFull, tiny_config
 from snntd3_jax.checkpoints import RunCheckpoints
 from snntd3_jax.training.run_dir import TrainingDiverged, run_training
 from snntd3_jax.policy.loader import load_policy
@@ -167,22 +168,79 @@ def final_state(run_dir, config):
     return state, meta
 
 
-def test_interrupted_and_resumed_run_equals_uninterrupted(tmp_path):
+@pytest.fixture(scope="module")
+def straight_run(tmp_path_factory):
+    """tiny_config() trained without an interruption: (run directory, config, final state)."""
     config = tiny_config()
-    run_training(config, tmp_path / "straight", echo=lambda s: None)
+    out = tmp_path_factory.mktemp("straight") / "run"
+    run_training(config, out, echo=lambda s: None)
+    return out, config, final_state(out, config)[0]
+
+
+def assert_same_run(run_dir, straight_run):
+    """The run in ``run_dir`` ended where the uninterrupted one did: every leaf of the final
+    state, the log's figures (all but the clocks), and the actor of policy/ and policy_best/."""
+    straight_dir, config, straight = straight_run
+    state, meta = final_state(run_dir, config)
+    assert meta["chunk"] == config.total_chunks
+    for a, b in zip(jax.tree.leaves(straight), jax.tree.leaves(state)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    clocks = ("wall_s", "train_s", "env_steps_per_s", "updates_per_s")
+
+    def figures(path):
+        with open(path / "log.csv") as f:
+            return [{k: v for k, v in row.items() if k not in clocks} for row in csv.DictReader(f)]
+
+    assert figures(run_dir) == figures(straight_dir)
+    for name in ("policy", "policy_best"):
+        got, want = load_policy(run_dir / name, echo=pytest.fail), load_policy(straight_dir / name, echo=pytest.fail)
+        for a, b in zip(jax.tree.leaves(got.params), jax.tree.leaves(want.params)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_interrupted_and_resumed_run_equals_uninterrupted(tmp_path, straight_run):
+    config = straight_run[1]
     run_training(config, tmp_path / "split", echo=lambda s: None, max_chunks=1)
     assert RunCheckpoints(tmp_path / "split", read_only=True).latest_step() == 1
     run_training(config, tmp_path / "split", resume=True, echo=lambda s: None)
-    straight, meta_a = final_state(tmp_path / "straight", config)
-    split, meta_b = final_state(tmp_path / "split", config)
-    assert meta_a["chunk"] == meta_b["chunk"] == config.total_chunks
-    for a, b in zip(jax.tree.leaves(straight), jax.tree.leaves(split)):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert_same_run(tmp_path / "split", straight_run)
     # and the released-policy path loads the same actor
     np.testing.assert_array_equal(
         load_policy(tmp_path / "split").params["params"]["fc1"]["kernel"],
-        straight.learner.actor_params["params"]["fc1"]["kernel"],
+        straight_run[2].learner.actor_params["params"]["fc1"]["kernel"],
     )
+
+
+def test_a_run_killed_mid_checkpoint_resumes_from_the_last_good_one(tmp_path, straight_run):
+    """SIGKILL after orbax has put checkpoint 3 in place and before its checksums: the resumed run
+    finds step 3 unfinished, starts from 2 and ends as the uninterrupted run did."""
+    out = tmp_path / "run"
+    killed = subprocess.run([sys.executable, "-m", "tests.training._killed_writer", "train", str(out), "checksums.json"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert killed.returncode == -9, killed.stderr[-3000:]
+    assert (out / "checkpoints" / "3").is_dir() and not (out / "checkpoints" / "3" / "checksums.json").exists()
+    lines = []
+    run_training(straight_run[1], out, resume=True, echo=lines.append)
+    said = "\n".join(lines)
+    assert "checksums.json is missing (its write did not finish); skipping checkpoint 3" in said, said
+    assert "moved the damaged checkpoint 3" in said and "resumed" in said and "at chunk 2" in said, said
+    assert (out / "damaged_checkpoints" / "3").is_dir()
+    assert_same_run(out, straight_run)
+
+
+def test_a_full_disk_stops_the_run_in_one_line_and_resume_continues(tmp_path, straight_run, capsys):
+    out = tmp_path / "run"
+    args = [*TINY_ARGS[:TINY_ARGS.index("--total-steps")], "--total-steps", "64", *TINY_ARGS[TINY_ARGS.index("--total-steps") + 2:]]
+    with DiskFull(1, only=f"{out}/checkpoints/3") as disk:
+        code, _, err = main_in_process(capsys, "train.py", *args, "--out", out)
+    assert disk.hit and code == 3 and err.count("\n") == 1, err
+    assert err.startswith("train.py: training stopped: cannot write checkpoint 3") and "No space left on device" in err
+    assert f"the last good checkpoint is chunk 2: --resume {out} continues from it" in err, err
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["1", "2"]
+    assert load_policy(out / "policy_best", echo=pytest.fail).verified
+    code, _, err = main_in_process(capsys, "train.py", "--resume", out)
+    assert code == 0, err
+    assert_same_run(out, straight_run)
 
 
 def test_non_finite_training_stops_and_keeps_the_last_good_checkpoint(tmp_path):
