@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import ast
 import dataclasses
+import functools
 import inspect
 import json
 import math
@@ -63,6 +64,10 @@ CONFIG_FORMAT = "snntd3_jax-config"
 CONFIG_VERSION = 2  # 1: the flat format of the first releases, still read
 
 STATIC, TRACED, HOST = "static", "traced", "host"
+INT32_MAX = 2**31 - 1  # counters, positions and seeds are int32 on the device
+FLOAT32_MAX = 3.4028234663852886e38  # traced values are float32 on the device
+ARM_REACH_M = 0.21  # envs.task.REACH: a success radius beyond it makes every target reached at once
+MAX_UNROLLED = 1000  # loops traced once per step (SNN timesteps, n-step sums, critic updates of a block)
 
 
 class Section:
@@ -73,6 +78,7 @@ class Section:
     POSITIVE: ClassVar[tuple[str, ...]] = ()  # ints that must be >= 1
     ABOVE_ZERO: ClassVar[tuple[str, ...]] = ()  # numbers that must be > 0
     NON_NEGATIVE: ClassVar[tuple[str, ...]] = ()  # numbers that must be >= 0
+    AT_MOST: ClassVar[dict[str, float]] = {}  # upper bounds beyond the int32 and float32 ranges every field keeps
 
     def problems(self) -> list[str]:
         """What is wrong with the section's values, one line each (empty: nothing)."""
@@ -85,8 +91,12 @@ class Section:
                 errors.append(f"{field.name} must be a number, got {value!r}")
             elif kind == "float" and not math.isfinite(value):
                 errors.append(f"{field.name} must be finite, got {value!r}")
+            elif kind == "float" and abs(value) > FLOAT32_MAX:
+                errors.append(f"{field.name} must fit a float32 (magnitude at most 3.4e38), got {value!r}")
             elif kind == "int" and not isinstance(value, int):
                 errors.append(f"{field.name} must be a whole number, got {value!r}")
+            elif kind == "int" and abs(value) > INT32_MAX:
+                errors.append(f"{field.name} must fit an int32 (magnitude at most {INT32_MAX}), got {value!r}")
             elif kind == "str" and not isinstance(value, str):
                 errors.append(f"{field.name} must be text, got {value!r}")
         if errors:  # the range checks below need the right types
@@ -97,7 +107,8 @@ class Section:
         errors += [f"{n} must be >= 1, got {getattr(self, n)}" for n in self.POSITIVE if getattr(self, n) < 1]
         errors += [f"{n} must be > 0, got {getattr(self, n)}" for n in self.ABOVE_ZERO if not getattr(self, n) > 0]
         errors += [f"{n} must be >= 0, got {getattr(self, n)}" for n in self.NON_NEGATIVE if getattr(self, n) < 0]
-        return errors + self.more_problems()
+        errors += [f"{n} must be at most {m:g}, got {getattr(self, n)}" for n, m in self.AT_MOST.items() if getattr(self, n) > m]
+        return errors or self.more_problems()  # the checks across fields assume each field is in range
 
     def more_problems(self) -> list[str]:
         """Checks across the section's fields (after the per-field ones passed)."""
@@ -106,12 +117,18 @@ class Section:
     @classmethod
     def field_docs(cls) -> dict[str, str]:
         """One line per field, from the attribute docstrings (for --help)."""
-        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-        docs, body = {}, tree.body[0].body
-        for node, nxt in zip(body, body[1:]):
-            if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-                docs[node.target.id] = " ".join(nxt.value.value.split())
-        return docs
+        return dict(_field_docs(cls))
+
+
+@functools.cache
+def _field_docs(cls: type) -> dict[str, str]:
+    """``Section.field_docs``, read from the source once per class (parsing it takes tens of ms)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    docs, body = {}, tree.body[0].body
+    for node, nxt in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+            docs[node.target.id] = " ".join(nxt.value.value.split())
+    return docs
 
 
 def _type_name(field: dataclasses.Field) -> str:
@@ -125,6 +142,7 @@ class EnvConfig(Section):
     CHOICES = {"target_motion": TARGET_MOTIONS, "target_elevation": TARGET_ELEVATIONS, "start_poses": START_POSES}
     POSITIVE = ("num_envs", "episode_length")
     ABOVE_ZERO = ("success_radius",)
+    AT_MOST = {"success_radius": ARM_REACH_M}
 
     num_envs: int = 256
     """Parallel MJX environments."""
@@ -148,6 +166,7 @@ class NetworkConfig(Section):
 
     CHOICES = {"actor": ACTORS, "reset": RESETS}
     POSITIVE = ("timesteps", "hidden")
+    AT_MOST = {"timesteps": MAX_UNROLLED}
 
     actor: str = "snn"
     """Actor network: 'snn' (spiking actor network) or 'mlp' (non-spiking baseline)."""
@@ -198,6 +217,7 @@ class TD3Config(Section):
 
     POSITIVE = ("policy_delay", "updates_per_iter", "batch_size", "buffer_size", "n_step")
     NON_NEGATIVE = ("warmup_steps", "exploration_noise_min", "exploration_noise_max")
+    AT_MOST = {"policy_delay": MAX_UNROLLED, "n_step": MAX_UNROLLED}
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
@@ -311,7 +331,8 @@ class RunConfig(Section):
 
     ROLE = HOST
     POSITIVE = ("total_steps",)
-    NON_NEGATIVE = ("eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
+    NON_NEGATIVE = ("seed", "eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
+    AT_MOST = {"stop_success": 1.0}
 
     seed: int = 0
     """Seed of the run (parameters, envs, exploration, replay sampling)."""
@@ -331,8 +352,6 @@ class RunConfig(Section):
     checkpoint_every_s: float = 60.0
     """Seconds of wall clock after which the next chunk is checkpointed (0: by chunks alone)."""
 
-    def more_problems(self) -> list[str]:
-        return [f"stop_success must be at most 1, got {self.stop_success}"] if self.stop_success > 1 else []
 
 
 SECTIONS: dict[str, type[Section]] = {
@@ -360,10 +379,22 @@ class TrainConfig:
                 errors.append(f"{name} must be a {cls.__name__}, got {type(section).__name__}")
             else:
                 errors += section.problems()
-        if not errors and self.td3.n_step > 1 and self.td3.n_step * self.env.num_envs > self.buffer_capacity:
-            errors.append(f"n_step ({self.td3.n_step}) iterations of {self.env.num_envs} envs do not fit the buffer")
+        if not errors:
+            errors += self._count_problems()
         if errors:
             raise ValueError("; ".join(errors))
+
+    def _count_problems(self) -> list[str]:
+        """Checks across sections: the buffer and the int32 counters of env steps on the device."""
+        errors = []
+        if self.td3.n_step > 1 and self.td3.n_step * self.env.num_envs > self.buffer_capacity:
+            errors.append(f"n_step ({self.td3.n_step}) iterations of {self.env.num_envs} envs do not fit the buffer")
+        counts = {"the buffer's rows": self.buffer_capacity,
+                  "the env steps of the run": self.total_chunks * self.program.iters_per_chunk * self.env.num_envs,
+                  "the warm-up's env steps": self.warmup_iters * self.env.num_envs}
+        errors += [f"{what} ({count:,}) must fit an int32 ({INT32_MAX:,}): fewer envs, steps or buffer rows"
+                   for what, count in counts.items() if count > INT32_MAX]
+        return errors
 
     # -- flat names (CLI options, sweep keys, the flat config.json format) -------------
     @classmethod

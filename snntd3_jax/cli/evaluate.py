@@ -18,36 +18,30 @@ import os
 import sys
 from pathlib import Path
 
-from snntd3_jax.cli.train import parse_number
+from snntd3_jax.cli.parsing import OneLineParser, in_range
+from snntd3_jax.config import ARM_REACH_M, INT32_MAX
 
 PROG = "evaluate.py"
+MAX_EPISODES = 1_000_000  # random-target episodes run side by side on MJX: more cannot fit a device
 
 
-def _at_least(kind: type, low, strict: bool = False):
-    """An argparse type: a finite ``kind`` that is >= ``low`` (> with ``strict``)."""
-    parse = parse_number(kind)
+def _at_least(kind: type, low, strict: bool = False, high=None):
+    """An argparse type: a finite ``kind`` that is >= ``low`` (> with ``strict``) and at most ``high``."""
+    return in_range(kind, low, high, strict_low=strict)
 
-    def check(text: str):
-        value = parse(text)
-        if value < low or (strict and value == low):
-            raise argparse.ArgumentTypeError(f"must be {'>' if strict else '>='} {low}, got {text}")
-        return value
-
-    check.__name__ = kind.__name__
-    return check
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
+    p = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, allow_abbrev=False)
     p.add_argument("--checkpoint", type=Path, required=True, help="policy directory, run directory or one checkpoint step")
-    p.add_argument("--episodes", type=_at_least(int, 1), default=1000, help="random-target episodes (default: 1000)")
-    p.add_argument("--seed", type=_at_least(int, 0), default=12345, help="seed of the evaluation targets (default: 12345, never a training seed's)")
+    p.add_argument("--episodes", type=_at_least(int, 1, high=MAX_EPISODES), default=1000, help="random-target episodes (default: 1000)")
+    p.add_argument("--seed", type=_at_least(int, 0, high=INT32_MAX), default=12345, help="seed of the evaluation targets (default: 12345, never a training seed's)")
     p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
     p.add_argument("--policy-impl", choices=("jax", "numpy"), default="numpy",
                    help="classic backend and IMU replay: the plain numpy forward pass (default, fastest at batch 1 on a CPU) or JAX")
     p.add_argument("--start-poses", choices=("task", "wide", "elbow_up"), default="task",  # envs.task.START_POSES
                    help="random targets: start poses, the task's, bent ones over most of the joint ranges, or for half "
                         "the episodes the elbow-up pose nearest the target (default: task)")
-    p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True), default=None, help="success radius in metres (default: the one trained for)")
+    p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True, high=ARM_REACH_M), default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
     p.add_argument("--imu-format", choices=("auto", "myo", "si", "myo-capture", "broad"), default="auto",
@@ -66,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="IMU CSV quaternion order where the column names do not say (default: detected from gravity)")
     p.add_argument("--imu-columns", default=None, metavar="ROLES",
                    help="IMU CSV columns by role, for header-less or unusual files, e.g. t,qw,qx,qy,qz,ax,ay,az,gx,gy,gz (- skips one)")
-    p.add_argument("--radius", type=_at_least(float, 0.0, strict=True), default=None, help="IMU mode: distance of the target from the shoulder, m (default: mid-shell, 0.135)")
+    p.add_argument("--radius", type=_at_least(float, 0.0, strict=True, high=ARM_REACH_M), default=None, help="IMU mode: distance of the target from the shoulder, m (default: mid-shell, 0.135)")
     p.add_argument("--plot", type=Path, default=None, help="IMU mode: plot of target, fingertip and error over time")
     p.add_argument("--video", type=Path, default=None, help="IMU mode: offscreen video of the replay")
     return p

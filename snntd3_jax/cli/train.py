@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import math
 import sys
 from pathlib import Path
 
-from snntd3_jax.config import PRESETS, SECTIONS, TrainConfig
+from snntd3_jax.cli.parsing import OneLineParser, in_range, parse_bool, parse_number
+from snntd3_jax.config import INT32_MAX, PRESETS, SECTIONS, TRACED, TrainConfig
 
 # the sections as --help shows them, each with what its role means for a user
 SECTION_TITLES = {
@@ -29,32 +29,6 @@ SECTION_TITLES = {
     "run": "run (seed, length, stopping, evaluation and checkpoint cadence)",
 }
 PROG = "train.py"
-
-
-def parse_bool(text: str) -> bool:
-    """'true'/'false' (also 1/0, yes/no, on/off) for the config's on/off fields."""
-    value = text.strip().lower()
-    if value in ("true", "1", "yes", "on"):
-        return True
-    if value in ("false", "0", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-
-
-def parse_number(kind: type):
-    """An argparse type for ``int`` or ``float`` fields that refuses NaN and infinities."""
-
-    def parse(text: str):
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {'a whole number' if kind is int else 'a number'}, got {text!r}") from None
-        if isinstance(value, float) and not math.isfinite(value):
-            raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-        return value
-
-    parse.__name__ = kind.__name__
-    return parse
 
 
 METAVARS = {"int": "N", "float": "X", "str": "TEXT", "bool": "BOOL"}
@@ -69,7 +43,7 @@ def _option_type(field: dataclasses.Field):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+    parser = OneLineParser(prog=PROG, description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                      allow_abbrev=False, usage="%(prog)s [--preset NAME] [OPTION VALUE ...] [--out DIR]")
     for name, section in SECTIONS.items():
         group = parser.add_argument_group(SECTION_TITLES[name])
@@ -94,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "without it a run directory that holds a run is refused")
     run.add_argument("--sweep", type=str, default=None, metavar='"KEY=V1,V2 ..."',
                      help="train the cartesian product of the listed values as one vmapped program (see snntd3_jax.training.sweep)")
-    run.add_argument("--devices", type=parse_number(int), default=None, metavar="N",
+    run.add_argument("--devices", type=in_range(int, 1, INT32_MAX), default=None, metavar="N",
                      help="devices to spread the envs and each replayed batch over (default: all local devices; "
                           "--num-envs and --batch-size are totals); several hosts: see docs/multi_gpu.md")
     run.add_argument("--no-compile-cache", action="store_true", help="do not use the persistent XLA compilation cache")
@@ -149,8 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from snntd3_jax.files import CheckpointError
 
-    if args.devices is not None and args.devices < 1:
-        return _error(f"--devices must be >= 1, got {args.devices}")
     try:
         config = config_from_args(args)
     except (ValueError, CheckpointError) as err:
@@ -163,9 +135,33 @@ def main(argv: list[str] | None = None) -> int:
                           triton_gemm=config.program.triton_gemm)
     except ValueError as err:
         return _error(str(err))
+    problem = size_problem(config, args)
+    if problem:
+        return _error(problem)
     if args.sweep is not None:
         return _sweep(config, args)
     return _train(config, args)
+
+
+def size_problem(config: TrainConfig, args: argparse.Namespace) -> str | None:
+    """Why the run cannot fit its devices (one line), or None; known before anything compiles."""
+    import jax
+
+    from snntd3_jax.training.budget import memory_problem
+    from snntd3_jax.training.sweep import SweepError, key_role, parse_sweep
+
+    available = len(jax.devices())
+    if args.devices is not None and args.devices > available:
+        return f"--devices {args.devices}: only {available} {jax.devices()[0].platform} device(s) exist"
+    members = 1
+    if args.sweep is not None:
+        try:
+            sweep = parse_sweep(args.sweep)
+        except SweepError as err:
+            return str(err)
+        for key, values in sweep.items():  # vmapped keys run at once; the others one group after another
+            members *= len(values) if key_role(key) == TRACED else 1
+    return memory_problem(config, devices=args.devices or (1 if args.sweep else available), members=members)
 
 
 def _sweep(config: TrainConfig, args: argparse.Namespace) -> int:
