@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,8 +25,9 @@ class WriteFailed(RuntimeError):
 
 
 def note(message: str) -> None:
-    """Prints a one-line remark about files read (not an error) to stderr."""
-    print(f"note: {message}", file=sys.stderr)
+    """Prints a one-line remark about the files read: on stdout, beside the results, since it is not
+    an error (stderr holds errors alone, one line each)."""
+    print(f"note: {message}")
 
 
 def first_line(err: BaseException) -> str:

@@ -159,6 +159,26 @@ def test_evaluate_rejects_missing_and_foreign_checkpoints(tmp_path, capsys):
     assert code == 2 and err.strip().count("\n") == 0 and "not a snntd3_jax policy" in err
 
 
+def test_evaluate_refuses_a_damaged_policy_in_one_line_naming_the_file(tmp_path, capsys):
+    from snntd3_jax.policy.files import export_policy
+    from tests.helpers import small_state
+
+    config = tiny_config()
+    policy_dir = export_policy(tmp_path / "policy", config, small_state(config, 1.0).learner.actor_params)
+    target = max((p for p in (policy_dir / "actor").rglob("*") if p.is_file()), key=lambda p: p.stat().st_size)
+    data = bytearray(target.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    target.write_bytes(bytes(data))
+    code, out, err = main_in_process(capsys, "evaluate.py", "--checkpoint", policy_dir, "--episodes", 2)
+    assert code == 2 and out == ""
+    assert err == f"evaluate.py: error: policy damaged: {target} does not match its checksum\n", err
+    # the released policy predates checksums: it loads, saying so in one line, and stays as released
+    notes = []
+    released = load_policy(ROOT / "checkpoints" / "reacher3d_snn", echo=notes.append)
+    assert not released.verified and len(notes) == 1 and "carries no checksums" in notes[0]
+    assert not (ROOT / "checkpoints" / "reacher3d_snn" / "checksums.json").exists()
+
+
 def final_state(run_dir, config):
     trainer = make_train(config)
     template = jax.jit(trainer.init)(jax.random.PRNGKey(config.run.seed), config.hyperparams())
