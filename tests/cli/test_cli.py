@@ -263,6 +263,19 @@ def test_a_full_disk_stops_the_run_in_one_line_and_resume_continues(tmp_path, st
     assert_same_run(out, straight_run)
 
 
+def test_resume_refuses_a_run_whose_checkpoints_are_all_damaged_before_compiling(tmp_path, straight_run, capsys):
+    copy = tmp_path / "run"
+    shutil.copytree(straight_run[0], copy)
+    steps = sorted(int(p.name) for p in (copy / "checkpoints").iterdir())
+    for step in steps:
+        meta = copy / "checkpoints" / str(step) / "meta" / "metadata"
+        meta.write_text(meta.read_text().replace('"chunk": ', '"chunk": 1'))
+    code, out, err = main_in_process(capsys, "train.py", "--resume", copy)
+    assert code == 2 and err.count("\n") == 1 and "matches its checksums" in err, err
+    assert all(f"skipping checkpoint {step}" in out for step in steps) and "compiled" not in out, out
+    assert sorted(int(p.name) for p in (copy / "checkpoints").iterdir()) == steps  # nothing moved or removed
+
+
 def test_non_finite_training_stops_and_keeps_the_last_good_checkpoint(tmp_path):
     config = tiny_config()
     run_dir = tmp_path / "run"
