@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from snntd3_jax.cli.parsing import OneLineParser, in_range
-from snntd3_jax.config import ARM_REACH_M, INT32_MAX
+from snntd3_jax.config import ARM_REACH_M, FLOAT32_MAX, INT32_MAX
 
 PROG = "evaluate.py"
 MAX_EPISODES = 1_000_000  # random-target episodes run side by side on MJX: more cannot fit a device
@@ -41,7 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-poses", choices=("task", "wide", "elbow_up"), default="task",  # envs.task.START_POSES
                    help="random targets: start poses, the task's, bent ones over most of the joint ranges, or for half "
                         "the episodes the elbow-up pose nearest the target (default: task)")
-    p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True, high=ARM_REACH_M), default=None, help="success radius in metres (default: the one trained for)")
+    p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True, high=FLOAT32_MAX), default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
     p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
     p.add_argument("--imu-format", choices=("auto", "myo", "si", "myo-capture", "broad"), default="auto",

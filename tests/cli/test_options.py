@@ -118,12 +118,12 @@ def test_every_numeric_option_of_evaluate_is_refused_in_one_line_or_accepted(tmp
     assert sorted(options) == [("--episodes", "int"), ("--radius", "float"), ("--seed", "int"),
                                ("--success-radius", "float")]
     base = ["--checkpoint", str(RELEASED)]
+    # seed 0, and a success radius that every target lies within; no other count, seed or radius here works
+    legal = {("--seed", "0"), ("--success-radius", "1e30"), ("--success-radius", "1" + "0" * 30)}
     for option, kind in options:
         for value in VALUES:
             result, _ = outcome(capsys, evaluate, with_option(base, option, value))
-            zero_allowed = option == "--seed"
-            if value != "0" or not zero_allowed:
-                assert result == "refused", (option, value)  # none of these is a count, seed or radius that works
+            assert result == ("started" if (option, value) in legal else "refused"), (option, value)
         assert outcome(capsys, evaluate, with_option(base, option, "1" if kind == "int" else "0.01"))[0] == "started"
     for seconds in ("0", "-1", "nan", "1e30"):
         result, _ = outcome(capsys, evaluate, [*base, "--imu", "synthetic", f"--calibration=start:{seconds}"])
