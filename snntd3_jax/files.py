@@ -19,6 +19,17 @@ class CheckpointError(ValueError):
     """A checkpoint, policy or config file that is missing, foreign or broken; the message is one line."""
 
 
+class WriteFailed(RuntimeError):
+    """A run's file that could not be written (a full disk, a lost mount); the message is one line
+    and says what survived."""
+
+
+def note(message: str) -> None:
+    """Prints a one-line remark about the files read: on stdout, beside the results, since it is not
+    an error (stderr holds errors alone, one line each)."""
+    print(f"note: {message}")
+
+
 def first_line(err: BaseException) -> str:
     """An exception's message cut to one line of at most 300 characters (its type if empty)."""
     text = str(err).strip()

@@ -103,7 +103,7 @@ def test_config_takes_elbow_up_and_evaluation_keeps_the_tasks():
 
 
 def test_evaluate_offers_every_start_pose():
-    import evaluate
+    from snntd3_jax.cli import evaluate
 
     action = next(a for a in evaluate.build_parser()._actions if a.dest == "start_poses")
     assert tuple(action.choices) == task.START_POSES

@@ -76,9 +76,9 @@ def test_trainer_trains_on_angle_targets_and_evaluates_on_the_tasks():
 
 
 def test_cli_option():
-    import train
+    from snntd3_jax.cli import train
 
     args = train.build_parser().parse_args(["--target-elevation", "angle"])
-    assert train.config_from_args(args).target_elevation == "angle"
+    assert train.config_from_args(args).env.target_elevation == "angle"
     with pytest.raises(SystemExit):
         train.build_parser().parse_args(["--target-elevation", "sine"])
