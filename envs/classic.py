@@ -38,7 +38,7 @@ def _scalar_numpy() -> types.SimpleNamespace:
     on single joint vectors numpy's Python-level wrappers (``sum``, ``clip``, ``stack``,
     ``where``) cost more than the arithmetic. Here they are the underlying ufuncs, or plain
     selection for scalars, which compute the same float64 values bit for bit
-    (tests/test_classic.py checks it against numpy itself).
+    (tests/envs/test_classic.py checks it against numpy itself).
     """
     ns = types.SimpleNamespace(**{name: getattr(np, name) for name in dir(np) if not name.startswith("__")})
     ns.sum = lambda x, axis=None: np.add.reduce(x, axis=axis)

@@ -64,7 +64,7 @@ VELOCITY_SCALE = 0.1
 DELTA_SCALE = 20.0
 
 # Start poses: any yaw, the upper arm raised, the elbow near straight; every such pose is
-# free of collisions (tests/test_task.py checks it).
+# free of collisions (tests/envs/test_task.py checks it).
 START_SHOULDER = (-1.2, -0.2)
 START_ELBOW = (-0.6, 0.6)
 # Wide start poses (a training option): the upper arm anywhere from its upper joint limit to a
@@ -80,7 +80,7 @@ WIDE_START_ELBOW = (-2.2, 2.2)
 ELBOW_UP_SHARE = 0.5
 ELBOW_UP_JITTER = 0.25  # rad, uniform either way on the shoulder and the elbow
 START_POSES = ("task", "wide", "elbow_up")
-SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/test_elbow_up_starts.py checks both)
+SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/envs/test_elbow_up_starts.py checks both)
 ELBOW_LIMIT = 2.8  # rad either way, the MJCF's elbow range
 
 

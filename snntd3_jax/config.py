@@ -505,6 +505,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     "fast": dict(num_envs=1024, batch_size=4096, updates_per_iter=4, iters_per_chunk=100, n_step=3,
                  exploration_noise_min=0.001, exploration_noise_max=0.4, network_precision="default",
                  triton_gemm=False, stop_success=0.96, stop_confirm=True),
+    # For a laptop's CPU, where gradient updates cost most: smaller networks (128 neurons, T = 3),
+    # 1,024 envs and 2 updates of 512 transitions per env step of all of them, 3-step returns,
+    # per-env exploration stds; few, small evaluations; stops after 330 s of training, so that
+    # the README's quick start ends within 10 minutes on 2 cores (docs/quickstart.md)
+    "cpu": dict(num_envs=1024, hidden=128, timesteps=3, batch_size=512, updates_per_iter=2, n_step=3,
+                exploration_noise_min=0.001, exploration_noise_max=0.4, iters_per_chunk=50, eval_every=20,
+                eval_episodes=200, checkpoint_every_s=120.0, time_budget_s=330.0, total_steps=1_000_000_000),
 }
 
 

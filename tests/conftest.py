@@ -5,7 +5,7 @@ import tempfile
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 # XLA's backend optimisation off: compiling the MJX programs is most of the suite's time on a CPU,
-# and at level 0 it takes about 40% less (tests/test_target_motion.py with test_compile_options.py:
+# and at level 0 it takes about 40% less (tests/envs/test_target_motion.py with training/test_trainer_compile_options.py:
 # 226 s -> 135 s on 2 cores). Every comparison in the tests compiles both of its sides this way.
 _flags = os.environ.get("XLA_FLAGS", "").split()
 for _flag in ("--xla_cpu_multi_thread_eigen=true", "--xla_backend_optimization_level=0"):

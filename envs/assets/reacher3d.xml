@@ -29,7 +29,7 @@
   accurate, not more (measured, benchmarks/RESULTS.md section 1). One iteration also
   removes the solver's while loop from MJX's step. Against MuJoCo's defaults
   (100 iterations, 50 line-search iterations, warm start) under random torques the fingertip
-  stays within 0.16 mm on average (tests/test_solver_options.py; benchmarks/RESULTS.md).
+  stays within 0.16 mm on average (tests/envs/test_solver_options.py; benchmarks/RESULTS.md).
 -->
 <mujoco model="reacher3d">
   <compiler angle="radian" autolimits="true"/>

@@ -11,7 +11,7 @@ potential divided by T (a rate) and squashed by tanh into the torque limits.
 
 Layers are simulated one after the other over the whole time window. For a feedforward
 network this is the same computation as stepping all layers together at each timestep
-(tests/test_networks.py checks it against such a loop) and gives larger matrix products.
+(tests/learner/test_networks.py checks it against such a loop) and gives larger matrix products.
 """
 
 from __future__ import annotations
