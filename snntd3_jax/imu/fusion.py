@@ -41,6 +41,7 @@ correlation the motion creates between tilt and bias, also while moving.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,12 +118,6 @@ def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = DEFAULT_PARAMS
     still[w - 1 :] = (dev_g < params.rest_gyr_dev) & (dev_a < params.rest_acc_dev)
     mean_gyr[w - 1 :] = mg
     return still, mean_gyr
-
-
-def _initial_tilt(acc, rate_hz):
-    """Tilt quaternion from the mean accelerometer of the first 0.1 s."""
-    m = max(1, round(0.1 * rate_hz))
-    return Q.from_tilt(np.mean(acc[:m], axis=0))
 
 
 class _Strapdown:
@@ -223,92 +218,191 @@ def _inclination_error(q_inc, lp):
     return ay / s * ang, -ax / s * ang
 
 
-def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
-    """Complementary fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
-    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
-    n, dt = len(gyr), 1.0 / rate_hz
-    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
-    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
-    k_bias = 1.0 - math.exp(-dt / params.rest_bias_tau_s)
-    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
-    q_inc = (1.0, 0.0, 0.0, 0.0)
-    out = np.empty((n, 4))
-    for k in range(n):
-        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
-            bias += k_bias * (mean_gyr[k] - bias)
-        if k > 0:
-            g = gyr[k]
-            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
-        lp = sd.lowpass(acc[k])
-        cx, cy = _inclination_error(q_inc, lp)
-        q_inc = _normalized(_mul(_horizontal_turn(cx, cy), q_inc))
-        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
-    return out
+class RestDetector:
+    """``rest_windows`` one sample at a time: feed a sample, get (still, mean_gyr) for it.
+
+    Keeps the running sums and the last ``w`` of them, so each sample costs the same
+    subtractions ``rest_windows`` makes from its cumulative sums (the same floats, in the same
+    order: its results are reproduced exactly).
+    """
+
+    def __init__(self, rate_hz: float, params: FusionParams = DEFAULT_PARAMS):
+        self.params = params
+        self.w = max(2, round(params.rest_window_s * rate_hz))
+        # running sums (gyr, |gyr|^2, acc, |acc|^2) up to each of the last w + 1 samples
+        self._sums = deque([((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), 0.0)])
+
+    def update(self, gyr, acc) -> tuple[bool, tuple[float, float, float]]:
+        """(still, window mean of the gyroscope in rad/s) over the window ending at this sample."""
+        g1, g2, a1, a2 = self._sums[-1]
+        gx, gy, gz = (float(v) for v in gyr)
+        ax, ay, az = (float(v) for v in acc)
+        entry = ((g1[0] + gx, g1[1] + gy, g1[2] + gz), g2 + (gx * gx + gy * gy + gz * gz),
+                 (a1[0] + ax, a1[1] + ay, a1[2] + az), a2 + (ax * ax + ay * ay + az * az))  # fmt: skip
+        self._sums.append(entry)
+        if len(self._sums) <= self.w:
+            return False, (0.0, 0.0, 0.0)
+        old = self._sums.popleft()
+        w = self.w
+        mean_g, dev_g = _window(entry[0], entry[1], old[0], old[1], w)
+        _, dev_a = _window(entry[2], entry[3], old[2], old[3], w)
+        return bool(dev_g < self.params.rest_gyr_dev and dev_a < self.params.rest_acc_dev), mean_g
 
 
-def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
-    """Error-state Kalman fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
-    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
-    n, dt = len(gyr), 1.0 / rate_hz
-    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
-    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
-    prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
-    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
-    q_inc = (1.0, 0.0, 0.0, 0.0)
+def _window(s1, s2, o1, o2, w):
+    """(mean (3 floats), RMS deviation) over a window from running sums, as ``rest_windows`` computes them."""
+    m = ((s1[0] - o1[0]) / w, (s1[1] - o1[1]) / w, (s1[2] - o1[2]) / w)
+    var = (s2 - o2) / w - (m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    return m, math.sqrt(max(var, 0.0))
 
-    # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
-    P = np.diag([0.05**2, 0.05**2, prior**2, prior**2, prior**2])
-    Q_c = (params.gyr_noise * dt) ** 2
-    Q_b = params.bias_walk**2 * dt
-    R_acc = params.acc_noise**2
-    R_rest = params.rest_bias_noise**2 * np.eye(3)
-    eye5 = np.eye(5)
-    H_rest = np.hstack([np.zeros((3, 2)), np.eye(3)])
-    out = np.empty((n, 4))
-    for k in range(n):
-        if k > 0:
-            g = gyr[k]
-            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
-            w, qx, qy, qz = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
-            # predict: c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation
-            A = -dt * np.array(
-                [
-                    [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
-                    [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
-                ]
-            )
-            APbb = A @ P[2:, 2:]
-            Pcb = P[:2, 2:] + APbb
-            P[:2, :2] += A @ P[2:, :2] + P[:2, 2:] @ A.T + APbb @ A.T
-            P[0, 0] += Q_c
-            P[1, 1] += Q_c
-            P[:2, 2:] = Pcb
-            P[2:, :2] = Pcb.T
-            P[2, 2] += Q_b
-            P[3, 3] += Q_b
-            P[4, 4] += Q_b
+
+class ComplementaryFilter:
+    """The complementary filter, one sample at a time (``update`` returns the orientation w, x, y, z).
+
+    ``still`` and ``mean_gyr`` are the rest detection's results for the sample (``RestDetector``
+    or ``rest_windows``); the first sample only starts the low-pass.
+    """
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        self.params = params
+        self.bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+        dt = 1.0 / rate_hz
+        self.k_bias = 1.0 - math.exp(-dt / params.rest_bias_tau_s)
+        self.sd = _Strapdown(q0, acc0, params.tau_acc_s, dt)
+        self.q_inc = (1.0, 0.0, 0.0, 0.0)
+        self.started = False
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        mean_gyr = np.asarray(mean_gyr, dtype=float)
+        bias = self.bias
+        if still and np.linalg.norm(mean_gyr - bias) < self.params.rest_max_rate:
+            bias += self.k_bias * (mean_gyr - bias)
+        if self.started:
+            self.sd.turn(gyr[0] - bias[0], gyr[1] - bias[1], gyr[2] - bias[2])
+        self.started = True
+        lp = self.sd.lowpass(acc)
+        cx, cy = _inclination_error(self.q_inc, lp)
+        self.q_inc = _normalized(_mul(_horizontal_turn(cx, cy), self.q_inc))
+        return _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
+
+
+class KalmanFilter:
+    """The error-state Kalman filter, one sample at a time (``update`` returns the orientation w, x, y, z).
+
+    ``still`` and ``mean_gyr`` as for ``ComplementaryFilter``.
+    """
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        self.params, self.dt = params, 1.0 / rate_hz
+        self.bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+        prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
+        self.sd = _Strapdown(q0, acc0, params.tau_acc_s, self.dt)
+        self.q_inc = (1.0, 0.0, 0.0, 0.0)
+        # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
+        self.P = np.diag([0.05**2, 0.05**2, prior**2, prior**2, prior**2])
+        self.Q_c = (params.gyr_noise * self.dt) ** 2
+        self.Q_b = params.bias_walk**2 * self.dt
+        self.R_acc = params.acc_noise**2
+        self.R_rest = params.rest_bias_noise**2 * np.eye(3)
+        self.H_rest = np.hstack([np.zeros((3, 2)), np.eye(3)])
+        self.started = False
+
+    def _predict(self, gyr):
+        """Turns the strapdown frame and grows the covariance over one sample period."""
+        bias, P, dt = self.bias, self.P, self.dt
+        self.sd.turn(gyr[0] - bias[0], gyr[1] - bias[1], gyr[2] - bias[2])
+        w, qx, qy, qz = _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
+        # predict: c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation
+        A = -dt * np.array(
+            [
+                [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
+                [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
+            ]
+        )
+        APbb = A @ P[2:, 2:]
+        Pcb = P[:2, 2:] + APbb
+        P[:2, :2] += A @ P[2:, :2] + P[:2, 2:] @ A.T + APbb @ A.T
+        P[0, 0] += self.Q_c
+        P[1, 1] += self.Q_c
+        P[:2, 2:] = Pcb
+        P[2:, :2] = Pcb.T
+        P[2, 2] += self.Q_b
+        P[3, 3] += self.Q_b
+        P[4, 4] += self.Q_b
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        if self.started:
+            self._predict(gyr)
+        self.started = True
+        mean_gyr = np.asarray(mean_gyr, dtype=float)
         x = np.zeros(5)
-        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
+        if still and np.linalg.norm(mean_gyr - self.bias) < self.params.rest_max_rate:
             # at rest the gyroscope reads its bias: measurement db = mean rate - bias
-            K = P[:, 2:] @ np.linalg.inv(P[2:, 2:] + R_rest)
-            x = K @ (mean_gyr[k] - bias)
-            P = (eye5 - K @ H_rest) @ P
-        lp = sd.lowpass(acc[k])
+            K = self.P[:, 2:] @ np.linalg.inv(self.P[2:, 2:] + self.R_rest)
+            x = K @ (mean_gyr - self.bias)
+            self.P = (np.eye(5) - K @ self.H_rest) @ self.P
+        lp = self.sd.lowpass(acc)
         # measurement of the inclination error, relative to the correction already in x
-        zx, zy = _inclination_error(q_inc, lp)
+        zx, zy = _inclination_error(self.q_inc, lp)
+        P, R_acc = self.P, self.R_acc
         s00, s01, s11 = P[0, 0] + R_acc, P[0, 1], P[1, 1] + R_acc
         det = s00 * s11 - s01 * s01
         S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
         K = P[:, :2] @ S_inv
         x += K @ np.array([zx - x[0], zy - x[1]])
-        IKH = eye5.copy()
+        IKH = np.eye(5)
         IKH[:, :2] -= K
-        P = IKH @ P @ IKH.T + R_acc * (K @ K.T)
+        self.P = IKH @ P @ IKH.T + R_acc * (K @ K.T)
         # reset: move the estimated errors into the nominal state
-        q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), q_inc))
-        bias += x[2:]
-        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
+        self.q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), self.q_inc))
+        self.bias += x[2:]
+        return _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
+
+
+class VqfFilter:
+    """The ``vqf`` package's 6-D filter, one sample at a time (needs the vqf package)."""
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        try:
+            from vqf import VQF
+        except ImportError:
+            raise ImportError("method='vqf' needs the optional package vqf (pip install vqf)") from None
+        self._f = VQF(1.0 / rate_hz)
+        if gyro_bias is not None:
+            self._f.setBiasEstimate(np.asarray(gyro_bias, dtype=float), -1.0)
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        self._f.update(np.ascontiguousarray(gyr, dtype=float), np.ascontiguousarray(acc, dtype=float))
+        return tuple(float(v) for v in self._f.getQuat6D())
+
+
+FILTERS = {"kalman": KalmanFilter, "complementary": ComplementaryFilter, "vqf": VqfFilter}
+
+
+def initial_tilt(acc, rate_hz):
+    """Tilt quaternion (4,) from the mean accelerometer of the first 0.1 s: where the filters start."""
+    m = max(1, round(0.1 * rate_hz))
+    return Q.from_tilt(np.mean(np.asarray(acc, dtype=float)[:m], axis=0))
+
+
+def _run(filter_class, gyr, acc, rate_hz, gyro_bias, params):
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
+    f = filter_class(initial_tilt(acc, rate_hz), acc[0], rate_hz, gyro_bias, params)
+    out = np.empty((len(gyr), 4))
+    for k in range(len(gyr)):
+        out[k] = f.update(gyr[k], acc[k], still[k], mean_gyr[k])
     return out
+
+
+def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+    """Complementary fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
+    return _run(ComplementaryFilter, gyr, acc, rate_hz, gyro_bias, params)
+
+
+def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+    """Error-state Kalman fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
+    return _run(KalmanFilter, gyr, acc, rate_hz, gyro_bias, params)
 
 
 def vqf_reference(gyr, acc, rate_hz: float, gyro_bias=None):

@@ -349,8 +349,31 @@ def _quat_order_from_gravity(quat, acc):
     return best if spread[best] < 0.5 * spread[other] else None
 
 
-def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_named: bool):
-    """(t s, gyr rad/s, acc m/s^2, quat w,x,y,z or None, one-line report)."""
+@dataclass(frozen=True)
+class Units:
+    """The units chosen for a table's columns (names from TIME_UNITS, GYRO_UNITS, ACC_UNITS)."""
+
+    time: str
+    gyro: str
+    acc: str
+    quat_order: str = "wxyz"  # of the quaternion columns, if any
+    quat_raw: bool = False  # quaternion in Myo integers (1/16384)
+    text: str = ""  # one line: "units: time s (header), gyroscope ..."
+
+    def apply(self, t, gyr, acc, quat=None):
+        """(t s, gyr rad/s, acc m/s^2, quat w, x, y, z or None) of values in these units (arrays (N,), (N, 3), (N, 4))."""
+        if quat is not None:
+            quat = np.asarray(quat, dtype=float)
+            quat = _order_quat(quat / MYO_QUAT_SCALE if self.quat_raw else quat, self.quat_order)
+        return (np.asarray(t, dtype=float) * TIME_UNITS[self.time], np.asarray(gyr, dtype=float) * GYRO_UNITS[self.gyro],
+                np.asarray(acc, dtype=float) * ACC_UNITS[self.acc], quat)  # fmt: skip
+
+
+def choose_units(cols, hints, options: CsvOptions, default: dict, quat_named: bool) -> Units:
+    """The units of a table's columns: from ``options``, else the header's ``hints``, else
+    detected from the data, else ``default`` (see the module docstring); ``cols`` has "t",
+    "g", "a" and optionally "q" (columns as read), ``quat_named``: the header names the
+    quaternion's order."""
     t, gyr, acc, quat = cols["t"], cols["g"], cols["a"], cols.get("q")
     said = []
 
@@ -378,6 +401,7 @@ def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_n
     acc_unit, acc_how = pick(options.acc_unit, hints.get("a"), acc_detect, default["a"])
     acc_si = acc * ACC_UNITS[acc_unit]
 
+    order, raw_quat = "wxyz", False
     if quat is not None:
         finite = np.all(np.isfinite(quat), axis=1)
         norm = float(np.median(np.linalg.norm(quat[finite], axis=1))) if finite.any() else math.nan
@@ -417,7 +441,13 @@ def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_n
     said += [f"gyroscope {gyro_unit} ({gyro_how})", f"accelerometer {acc_unit} ({acc_how})"]
     if quat is not None:
         said.append(q_text)
-    return t_s, gyr * GYRO_UNITS[gyro_unit], acc_si, quat, "units: " + ", ".join(said)
+    return Units(t_unit, gyro_unit, acc_unit, order, raw_quat, "units: " + ", ".join(said))
+
+
+def _convert_units(path, cols, hints, options: CsvOptions, default: dict, quat_named: bool):
+    """(t s, gyr rad/s, acc m/s^2, quat w,x,y,z or None, one-line report)."""
+    units = choose_units(cols, hints, options, default, quat_named)
+    return (*units.apply(cols["t"], cols["g"], cols["a"], cols.get("q")), units.text)
 
 
 _DEFAULTS = {
