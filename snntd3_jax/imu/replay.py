@@ -142,6 +142,149 @@ def _trials(series: ReplaySeries, holds, radius, held_window_s):
     return tuple(rows)
 
 
+def open_env(success_radius: float = task.SUCCESS_RADIUS, video_path=None, video_size: tuple[int, int] = (320, 240)):
+    """A ``Reacher3DEnv`` for a replay: no episode limit (the replay decides when to stop), and
+    offscreen rendering when a video is wanted (MUJOCO_GL=egl is set if unset)."""
+    if video_path is not None:
+        os.environ.setdefault("MUJOCO_GL", "egl")
+    from envs.classic import Reacher3DEnv
+
+    return Reacher3DEnv(
+        episode_length=2**31 - 1,
+        success_radius=success_radius,
+        render_mode="rgb_array" if video_path is not None else None,
+        width=video_size[0],
+        height=video_size[1],
+    )
+
+
+class ClosedLoop:
+    """The arm under a policy on classic MuJoCo, one control step at a time, recording the series a replay reports.
+
+    Starts at rest at ``start_qpos`` (default ``default_start_qpos``) with ``target0`` at the
+    stream time ``t0`` (s). Each ``step(target)`` calls the policy on the current observation,
+    moves the target to ``target`` (the target of the coming control instant, so the next
+    observation already shows it), steps MuJoCo once (``control_dt`` s) and records the
+    fingertip. With ``video_path`` a frame is rendered every 1/video_fps s.
+    """
+
+    def __init__(self, policy, env, t0: float, target0, *, control_dt: float, start_qpos=None, video_path=None,
+                 video_fps: float = 25.0):  # fmt: skip
+        self.policy, self.env, self.base = policy, env, env.unwrapped
+        self.t0, self.control_dt = float(t0), float(control_dt)
+        self.notes: list[str] = []
+        self.diverged = False
+        self.writer, self.frame_every = None, max(1, round(1.0 / (video_fps * control_dt)))
+        if video_path is not None:
+            if getattr(self.base, "render_mode", None) != "rgb_array":
+                self.notes.append("video not written: the environment was not made with render_mode='rgb_array'")
+            else:
+                from snntd3_jax.imu.video import open_video
+
+                self.writer = open_video(video_path, fps=1.0 / (self.frame_every * control_dt))
+                if self.writer.note:
+                    self.notes.append(self.writer.note)
+        target0 = np.asarray(target0, dtype=float)
+        qpos0 = default_start_qpos(target0) if start_qpos is None else np.asarray(start_qpos, dtype=float)
+        self.obs = self.base.reset_to(qpos0, np.zeros(3), target0)
+        self.targets, self.fingertips, self.exec_ms = [target0], [self.base.fingertip()], []
+        self._grab()
+
+    @property
+    def steps(self) -> int:
+        """Control steps taken."""
+        return len(self.exec_ms)
+
+    def instant(self, k: int) -> float:
+        """Stream time (s) of control instant k (0 is the start)."""
+        return self.t0 + self.control_dt * k
+
+    def _grab(self):
+        if self.writer is None:
+            return
+        try:
+            self.writer.append(self.base.render())
+        except Exception as err:  # noqa: BLE001 - no GL context, full disk, ...
+            reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            self.notes.append(f"video stopped: {reason}")
+            self.writer = None
+
+    def step(self, target) -> bool:
+        """One control step towards ``target`` (3,) m; False once the simulation has diverged (no more steps)."""
+        if self.diverged:
+            return False
+        tic = time.perf_counter()
+        action = self.policy(self.obs)
+        self.exec_ms.append(1e3 * (time.perf_counter() - tic))
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (3,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"policy returned {action!r} at t={self.instant(self.steps - 1):.3f} s; expected 3 finite numbers")
+        self.base.set_target(target)
+        self.obs, _, terminated, _, _ = self.base.step(np.clip(action, -1.0, 1.0))
+        self.targets.append(np.asarray(target, dtype=float))
+        self.fingertips.append(self.base.fingertip())
+        if self.steps % self.frame_every == 0:
+            self._grab()
+        if terminated:
+            self.notes.append(f"simulation diverged (non-finite state) at t={self.instant(self.steps):.3f} s; replay stopped")
+            self.diverged = True
+        return not self.diverged
+
+    def close(self):
+        """Closes the video; its path (or None)."""
+        saved = self.writer.close() if self.writer is not None else None
+        self.writer = None
+        return saved
+
+    def result(self, holds, *, success_radius: float, held_window_s: float, until: float | None = None,
+               video_path=None) -> ReplayResult:  # fmt: skip
+        """The ``ReplayResult`` of the steps so far (those up to the stream time ``until`` if given)."""
+        n = self.steps + 1
+        if until is not None:
+            n = min(n, int(np.floor((until - self.t0) / self.control_dt + 1e-9)) + 1)
+        t = self.t0 + self.control_dt * np.arange(n)
+        return _result(t, np.asarray(self.targets[:n]), np.asarray(self.fingertips[:n]),
+                       np.asarray(self.exec_ms[: n - 1]), holds, success_radius, held_window_s, video_path,
+                       list(self.notes))  # fmt: skip
+
+
+def _result(t, target, fingertip, exec_ms, holds, success_radius, held_window_s, saved, notes) -> ReplayResult:
+    holds = np.asarray(holds, dtype=float).reshape(-1, 2)
+    error = np.linalg.norm(target - fingertip, axis=1)
+    trial = np.full(len(t), -1)
+    for i, (start, end) in enumerate(holds):
+        trial[(t >= start - 1e-9) & (t <= end + 1e-9)] = i
+    series = ReplaySeries(t=t, target=target, fingertip=fingertip, error=error, trial=trial)
+    per_trial = _trials(series, holds, success_radius, held_window_s)
+    if len(per_trial) < len(holds):
+        notes.append(f"{len(holds) - len(per_trial)} hold(s) outside the replayed time were skipped")
+
+    all_med, all_p95 = _stats(1e3 * error)
+    hold_med, hold_p95 = _stats(1e3 * error[trial >= 0])
+    timed = exec_ms[1:] if len(exec_ms) > 1 else exec_ms
+    ex_med, ex_p95 = _stats(timed)
+    n_trials = len(per_trial)
+    return ReplayResult(
+        trials=n_trials,
+        success_rate=float(np.mean([r.reached for r in per_trial])) if n_trials else float("nan"),
+        held_rate=float(np.mean([r.held for r in per_trial])) if n_trials else float("nan"),
+        tracking_error_mm_median=all_med,
+        tracking_error_mm_p95=all_p95,
+        hold_tracking_error_mm_median=hold_med,
+        hold_tracking_error_mm_p95=hold_p95,
+        exec_time_ms_median=ex_med,
+        exec_time_ms_p95=ex_p95,
+        first_call_ms=float(exec_ms[0]) if len(exec_ms) else float("nan"),
+        steps=len(exec_ms),
+        success_radius_m=float(success_radius),
+        per_trial=per_trial,
+        series=series,
+        exec_time_ms=exec_ms,
+        video_path=None if saved is None else str(saved),
+        warnings=tuple(notes),
+    )
+
+
 def replay(
     policy: Callable[[np.ndarray], np.ndarray],
     targets_t,
@@ -178,116 +321,34 @@ def replay(
         )
     if np.any(np.diff(targets_t) <= 0):
         raise ValueError("targets_t must be strictly increasing")
-    holds = np.asarray(holds, dtype=float).reshape(-1, 2)
-    notes: list[str] = []
 
     own_env = env is None
     if own_env:
-        if video_path is not None:
-            os.environ.setdefault("MUJOCO_GL", "egl")
-        from envs.classic import Reacher3DEnv
-
-        env = Reacher3DEnv(
-            episode_length=2**31 - 1,  # the replay decides when to stop
-            success_radius=success_radius,
-            render_mode="rgb_array" if video_path is not None else None,
-            width=video_size[0],
-            height=video_size[1],
-        )
-    base = env.unwrapped
-    # one env.step is one MuJoCo step: the control period is the model's timestep
-    timestep = float(base.model.opt.timestep)
-    if control_dt is None:
-        control_dt = timestep
-    elif abs(control_dt - timestep) > 1e-9:
-        if own_env:
-            env.close()
-        raise ValueError(f"control_dt={control_dt} s but the environment steps {timestep} s per action")
-    n_steps = int(np.floor((targets_t[-1] - targets_t[0]) / control_dt + 1e-9))
-    t = targets_t[0] + control_dt * np.arange(n_steps + 1)
-    target = zero_order_hold(targets_t, targets_xyz, t)
-
-    writer, frame_every = None, max(1, round(1.0 / (video_fps * control_dt)))
-    if video_path is not None:
-        if getattr(base, "render_mode", None) != "rgb_array":
-            notes.append("video not written: the environment was not made with render_mode='rgb_array'")
-        else:
-            from snntd3_jax.imu.video import open_video
-
-            writer = open_video(video_path, fps=1.0 / (frame_every * control_dt))
-            if writer.note:
-                notes.append(writer.note)
-
-    def grab():
-        nonlocal writer
-        try:
-            writer.append(base.render())
-        except Exception as err:  # noqa: BLE001 - no GL context, full disk, ...
-            reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-            notes.append(f"video stopped: {reason}")
-            writer = None
-
-    fingertip = np.full((n_steps + 1, 3), np.nan)
-    exec_ms = np.zeros(n_steps)
-    qpos0 = default_start_qpos(target[0]) if start_qpos is None else np.asarray(start_qpos, dtype=float)
+        env = open_env(success_radius, video_path, video_size)
     try:
-        obs = base.reset_to(qpos0, np.zeros(3), target[0])
-        fingertip[0] = base.fingertip()
-        if writer is not None:
-            grab()
-        done = n_steps
-        for k in range(n_steps):
-            tic = time.perf_counter()
-            action = policy(obs)
-            exec_ms[k] = 1e3 * (time.perf_counter() - tic)
-            action = np.asarray(action, dtype=np.float64).reshape(-1)
-            if action.shape != (3,) or not np.all(np.isfinite(action)):
-                raise ValueError(f"policy returned {action!r} at t={t[k]:.3f} s; expected 3 finite numbers")
-            base.set_target(target[k + 1])
-            obs, _, terminated, _, _ = base.step(np.clip(action, -1.0, 1.0))
-            fingertip[k + 1] = base.fingertip()
-            if writer is not None and (k + 1) % frame_every == 0:
-                grab()
-            if terminated:
-                notes.append(f"simulation diverged (non-finite state) at t={t[k + 1]:.3f} s; replay stopped")
-                done = k + 1
-                break
+        control_dt = check_control_dt(env, control_dt)
+        n_steps = int(np.floor((targets_t[-1] - targets_t[0]) / control_dt + 1e-9))
+        t = targets_t[0] + control_dt * np.arange(n_steps + 1)
+        target = zero_order_hold(targets_t, targets_xyz, t)
+        loop = ClosedLoop(policy, env, t[0], target[0], control_dt=control_dt, start_qpos=start_qpos,
+                          video_path=video_path, video_fps=video_fps)  # fmt: skip
+        try:
+            for k in range(n_steps):
+                if not loop.step(target[k + 1]):
+                    break
+        finally:
+            saved = loop.close()
     finally:
-        saved = writer.close() if writer is not None else None
         if own_env:
             env.close()
+    return loop.result(holds, success_radius=success_radius, held_window_s=held_window_s, video_path=saved)
 
-    t, target, fingertip, exec_ms = t[: done + 1], target[: done + 1], fingertip[: done + 1], exec_ms[:done]
-    error = np.linalg.norm(target - fingertip, axis=1)
-    trial = np.full(len(t), -1)
-    for i, (start, end) in enumerate(holds):
-        trial[(t >= start - 1e-9) & (t <= end + 1e-9)] = i
-    series = ReplaySeries(t=t, target=target, fingertip=fingertip, error=error, trial=trial)
-    per_trial = _trials(series, holds, success_radius, held_window_s)
-    if len(per_trial) < len(holds):
-        notes.append(f"{len(holds) - len(per_trial)} hold(s) outside the replayed time were skipped")
 
-    all_med, all_p95 = _stats(1e3 * error)
-    hold_med, hold_p95 = _stats(1e3 * error[trial >= 0])
-    timed = exec_ms[1:] if len(exec_ms) > 1 else exec_ms
-    ex_med, ex_p95 = _stats(timed)
-    n_trials = len(per_trial)
-    return ReplayResult(
-        trials=n_trials,
-        success_rate=float(np.mean([r.reached for r in per_trial])) if n_trials else float("nan"),
-        held_rate=float(np.mean([r.held for r in per_trial])) if n_trials else float("nan"),
-        tracking_error_mm_median=all_med,
-        tracking_error_mm_p95=all_p95,
-        hold_tracking_error_mm_median=hold_med,
-        hold_tracking_error_mm_p95=hold_p95,
-        exec_time_ms_median=ex_med,
-        exec_time_ms_p95=ex_p95,
-        first_call_ms=float(exec_ms[0]) if len(exec_ms) else float("nan"),
-        steps=len(exec_ms),
-        success_radius_m=float(success_radius),
-        per_trial=per_trial,
-        series=series,
-        exec_time_ms=exec_ms,
-        video_path=None if saved is None else str(saved),
-        warnings=tuple(notes),
-    )
+def check_control_dt(env, control_dt: float | None) -> float:
+    """The control period (s): the model's timestep, which ``control_dt`` (None: take it) must equal."""
+    timestep = float(env.unwrapped.model.opt.timestep)
+    if control_dt is None:
+        return timestep
+    if abs(control_dt - timestep) > 1e-9:
+        raise ValueError(f"control_dt={control_dt} s but the environment steps {timestep} s per action")
+    return float(control_dt)
