@@ -41,18 +41,24 @@ def jsonable(value):
 def write_text_atomic(path: str | Path, text: str) -> None:
     """Writes ``text`` to a temporary file beside ``path``, flushes it to disk, then renames it over
     ``path``: a reader sees the old file or the new one, never a part."""
+    write_bytes_atomic(path, text.encode())
+
+
+def write_json_atomic(path: str | Path, value: Any) -> None:
+    write_text_atomic(path, json.dumps(jsonable(value), indent=2, sort_keys=True) + "\n")
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Writes ``data`` to a temporary file beside ``path``, flushes it to disk, then renames it over
+    ``path``: a reader sees the old file or the new one, never a part."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w") as f:
-            f.write(text)
+        with open(tmp, "wb") as f:
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-
-
-def write_json_atomic(path: str | Path, value: Any) -> None:
-    write_text_atomic(path, json.dumps(jsonable(value), indent=2, sort_keys=True) + "\n")

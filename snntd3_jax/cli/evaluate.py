@@ -18,6 +18,7 @@ import os
 import sys
 from pathlib import Path
 
+from snntd3_jax.cli.live import add_live_options, check_live_options, is_live
 from snntd3_jax.cli.train import parse_number
 
 PROG = "evaluate.py"
@@ -49,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "the episodes the elbow-up pose nearest the target (default: task)")
     p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True), default=None, help="success radius in metres (default: the one trained for)")
     p.add_argument("--json", type=Path, default=None, help="write the results to this JSON file")
-    p.add_argument("--imu", default=None, metavar="{synthetic|PATH}", help="follow an IMU stream instead of random targets")
+    p.add_argument("--imu", default=None, metavar="{synthetic|PATH|lsl:NAME|lsl:type=TYPE}",
+                   help="follow an IMU stream instead of random targets: a recording, or live from a Lab Streaming Layer stream")
     p.add_argument("--imu-format", choices=("auto", "myo", "si", "myo-capture", "broad"), default="auto",
                    help="format of --imu PATH (default: auto; myo-capture: Myo Data Capture's gyro-/accelerometer-/orientation-*.csv set)")
     p.add_argument("--calibration", type=_calibration, default="auto", metavar="{auto|rest|start:SECONDS|none}",
@@ -69,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radius", type=_at_least(float, 0.0, strict=True), default=None, help="IMU mode: distance of the target from the shoulder, m (default: mid-shell, 0.135)")
     p.add_argument("--plot", type=Path, default=None, help="IMU mode: plot of target, fingertip and error over time")
     p.add_argument("--video", type=Path, default=None, help="IMU mode: offscreen video of the replay")
+    add_live_options(p)
     return p
 
 
@@ -84,7 +87,7 @@ def _calibration(text: str) -> str:
 
 def _check_imu_options(args) -> str | None:
     """The problem with the IMU options, one line, or None."""
-    if args.imu_columns:
+    if args.imu_columns and not is_live(args):  # a live stream's columns: check_live_options
         from snntd3_jax.imu.io import parse_columns
 
         try:
@@ -112,7 +115,7 @@ def _check_outputs(args) -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    for problem in (_check_outputs(args), args.imu is not None and _check_imu_options(args)):
+    for problem in (_check_outputs(args), args.imu is not None and _check_imu_options(args), check_live_options(args)):
         if problem:
             print(f"{PROG}: error: {problem}", file=sys.stderr)
             return 2

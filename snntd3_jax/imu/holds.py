@@ -45,3 +45,39 @@ def detect_holds(
     starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     holds = [(t[a], t[b - 1]) for a, b in zip(starts, stops) if t[b - 1] - t[a] >= min_duration_s]
     return np.asarray(holds, dtype=float).reshape(-1, 2)
+
+
+class HoldCounter:
+    """``detect_holds`` as samples come, for a running count: ``update(t, gyr)`` returns the holds
+    completed so far (a hold completes when the arm starts to move again).
+
+    The centred moving average of ``detect_holds`` needs half its window of later samples,
+    so a sample's speed is known ``smooth_s / 2`` after it; the count lags by that much. At
+    the start the window is shorter instead of edge-padded, so the first holds' edges can
+    differ from the offline detection by a sample or two.
+    """
+
+    def __init__(self, rate_hz: float, *, gyro_bias=None, max_rate: float = math.radians(5.0), min_duration_s: float = 0.5,
+                 smooth_s: float = 0.2, after_s: float = -math.inf):  # fmt: skip
+        self.width = max(1, round(smooth_s * rate_hz))
+        self.bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float)
+        self.max_rate, self.min_duration_s, self.after_s = max_rate, min_duration_s, after_s
+        self._window: list = []  # (t, rate) of the last `width` samples
+        self._run_start = None  # time the current slow run began
+        self.holds = 0
+
+    def update(self, t: float, gyr) -> int:
+        self._window.append((float(t), np.asarray(gyr, dtype=float) - self.bias))
+        if len(self._window) > self.width:
+            self._window.pop(0)
+        centre_t = self._window[len(self._window) // 2][0] if len(self._window) == self.width else None
+        if centre_t is None:
+            return self.holds
+        slow = float(np.linalg.norm(np.mean([g for _, g in self._window], axis=0))) < self.max_rate
+        if slow and self._run_start is None:
+            self._run_start = centre_t
+        elif not slow and self._run_start is not None:
+            if centre_t - self._run_start >= self.min_duration_s and self._run_start >= self.after_s:
+                self.holds += 1
+            self._run_start = None
+        return self.holds

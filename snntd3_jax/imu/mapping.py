@@ -14,6 +14,8 @@ training.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from envs import task
@@ -103,3 +105,41 @@ def orientation_to_targets(
     return spherical_to_target(
         radius, _wrap(azimuth_offset + azimuth_gain * az), elevation_offset + elevation_gain * el
     )
+
+
+class TargetMap:
+    """``orientation_to_targets`` for one orientation at a time, in plain floats (a live stream's
+    per-sample cost: a tenth of the array version's on one row). Same arguments; calling it
+    with an orientation (4,) w, x, y, z returns the target (3,) m."""
+
+    def __init__(self, reference_quat=None, *, radius: float = DEFAULT_RADIUS, forearm_axis=(1.0, 0.0, 0.0),
+                 azimuth_offset: float = 0.0, azimuth_gain: float = 1.0, elevation_offset: float = 0.0,
+                 elevation_gain: float = 1.0):  # fmt: skip
+        axis = np.asarray(forearm_axis, dtype=float)
+        self.axis = tuple(float(v) for v in axis / np.linalg.norm(axis))
+        self.ref_azimuth = 0.0
+        if reference_quat is not None:
+            ref = Q.rotate(np.asarray(reference_quat, dtype=float), np.asarray(self.axis))
+            self.ref_azimuth = float(np.arctan2(ref[1], ref[0]))
+        self.r = min(max(float(radius), task.TARGET_R_MIN), task.TARGET_R_MAX)
+        self.el_min, self.el_max = float(lowest_elevation(self.r)), float(task.TARGET_MAX_ELEVATION)
+        self.az = (float(azimuth_offset), float(azimuth_gain))
+        self.el = (float(elevation_offset), float(elevation_gain))
+
+    def __call__(self, quat) -> np.ndarray:
+        w, x, y, z = (float(v) for v in quat)
+        ux, uy, uz = self.axis
+        # the forearm axis in the earth frame: the rotation matrix of q times the axis
+        dx = (1 - 2 * (y * y + z * z)) * ux + 2 * (x * y - w * z) * uy + 2 * (x * z + w * y) * uz
+        dy = 2 * (x * y + w * z) * ux + (1 - 2 * (x * x + z * z)) * uy + 2 * (y * z - w * x) * uz
+        dz = 2 * (x * z - w * y) * ux + 2 * (y * z + w * x) * uy + (1 - 2 * (x * x + y * y)) * uz
+        azimuth = _wrap_float(math.atan2(dy, dx) - self.ref_azimuth)
+        elevation = math.asin(min(max(dz, -1.0), 1.0))
+        az = _wrap_float(self.az[0] + self.az[1] * azimuth)
+        el = min(max(self.el[0] + self.el[1] * elevation, self.el_min), self.el_max)
+        r = self.r
+        return np.array([r * math.cos(el) * math.cos(az), r * math.cos(el) * math.sin(az), r * math.sin(el)]) + SHOULDER
+
+
+def _wrap_float(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -39,6 +39,13 @@ def device_orientation(rec: Recording, calibration: Calibration) -> np.ndarray:
     q_dev(t)``, with ``q_ref`` the tilt of the window's mean accelerometer (heading zero) and
     ``q_dev_ref`` the device quaternion's mean over the window. Missing rows are interpolated.
     """
+    q = device_quaternions(rec)
+    return Q.multiply(device_offset(rec.t, q, calibration), q)
+
+
+def device_quaternions(rec: Recording) -> np.ndarray:
+    """The device quaternion (N, 4) normalised, sign-continuous, missing rows interpolated;
+    ImuFormatError if there is none or hardly any row is a unit quaternion."""
     if rec.quat is None:
         raise ImuFormatError(
             rec.source,
@@ -51,14 +58,18 @@ def device_orientation(rec: Recording, calibration: Calibration) -> np.ndarray:
     if ok.sum() < 2:
         raise ImuFormatError(rec.source, "the device quaternion is missing or not a unit quaternion in nearly every row")
     q = Q.make_continuous(Q.normalize(q[ok]))
-    q = Q.interpolate(rec.t[ok], q, rec.t) if not ok.all() else q
-    window = (rec.t >= calibration.rest_start_s - 1e-9) & (rec.t <= calibration.rest_end_s + 1e-9)
-    q_dev_ref = Q.mean(q[window]) if window.any() else q[0]
-    q_ref = Q.from_tilt(calibration.gravity)
-    return Q.multiply(Q.multiply(q_ref, Q.conjugate(q_dev_ref)), q)
+    return Q.interpolate(rec.t[ok], q, rec.t) if not ok.all() else q
 
 
-def _trials(rec: Recording, calibration: Calibration, include_rest: bool):
+def device_offset(t, q_dev, calibration: Calibration) -> np.ndarray:
+    """``q_ref * conj(q_dev_ref)`` (4,): what turns device quaternions (N, 4) at times t (N,)
+    s into body-to-earth orientations relative to the calibration window."""
+    window = (t >= calibration.rest_start_s - 1e-9) & (t <= calibration.rest_end_s + 1e-9)
+    q_dev_ref = Q.mean(q_dev[window]) if window.any() else q_dev[0]
+    return Q.multiply(Q.from_tilt(calibration.gravity), Q.conjugate(q_dev_ref))
+
+
+def trials(rec: Recording, calibration: Calibration, include_rest: bool = False):
     """(holds (K, 2) s, notes): holds after the calibration window, bridged when there are none."""
     bias = calibration.gyro_bias
     holds = detect_holds(rec.t, rec.gyr, gyro_bias=bias)
@@ -115,5 +126,5 @@ def imu_targets(
             raise ImuFormatError(rec.source, f"{err} (or pip install -e '.[reference]')") from None
     cal = calibrate(rec, quat, mode=mode, seconds=seconds, min_rest_s=min_rest_s)
     targets = orientation_to_targets(quat, cal.reference_quat, radius=radius, **mapping)
-    holds, notes = _trials(rec, cal, include_rest)
+    holds, notes = trials(rec, cal, include_rest)
     return ImuTargets(t=rec.t, quat=quat, targets=targets, holds=holds, calibration=cal, orientation=method, notes=notes)
