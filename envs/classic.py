@@ -90,6 +90,11 @@ class Reacher3DEnv(gym.Env):
 
     # -- state -------------------------------------------------------------------------
     def _observe(self):
+        obs, distance, ground, self_collision, _ = self._state()
+        return obs, distance, ground, self_collision
+
+    def _state(self):
+        """(obs, distance to the target m, ground and self-collision flags, fingertip (3,) m)."""
         xp = SCALAR_NUMPY
         qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
         elbow, tip = task.forward_kinematics(qpos, xp)
@@ -98,7 +103,7 @@ class Reacher3DEnv(gym.Env):
         distance = math.sqrt(delta.dot(delta))  # what numpy.linalg.norm computes for a vector
         within = np.float64(distance < self.success_radius)
         obs = task.observation(qpos, qvel, self.target, tip, ground, self_collision, within, xp)
-        return obs.astype(np.float32), distance, ground, self_collision
+        return obs.astype(np.float32), distance, ground, self_collision, tip
 
     def fingertip(self) -> np.ndarray:
         """Fingertip position (3,) in metres, from the same kinematics as the observation."""
@@ -144,15 +149,28 @@ class Reacher3DEnv(gym.Env):
             "target": self.target.copy(),
         }
 
-    def step(self, action):
+    def advance(self, action) -> None:
+        """The physics of one control period under ``action`` (3,), clipped to [-1, 1]; no observation.
+
+        The target is a mocap body without contacts, so the physics does not depend on it: a
+        caller may advance before it knows the coming target, then ``set_target`` and ``observe``.
+        """
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (task.ACTION_SIZE,):
             raise ValueError(f"action must have shape (3,), got {action.shape}")
         if not np.isfinite(action).all():
             raise ValueError(f"action must be finite, got {action}")
-        action = np.minimum(np.maximum(action, -1.0), 1.0)
-        self.data.ctrl[:] = action
+        self.data.ctrl[:] = np.minimum(np.maximum(action, -1.0), 1.0)
         mujoco.mj_step(self.model, self.data)
+
+    def observe(self) -> tuple[np.ndarray, np.ndarray]:
+        """(observation (18,) float32 of the current state and target, fingertip (3,) m)."""
+        obs, _, _, _, tip = self._state()
+        return obs, tip
+
+    def step(self, action):
+        self.advance(action)
+        action = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
         obs, distance, ground, self_collision = self._observe()
         reward = float(
             task.reward(

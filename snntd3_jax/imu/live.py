@@ -11,12 +11,15 @@ Until the calibration window is complete the arm waits; then the buffered second
 simulated at once and from there on each sample is followed as it comes, so the record
 covers the stream from its first sample, as a replay of the same recording does.
 
-What is measured, per sample that moved the arm (all on LSL's ``local_clock``):
+What is measured, per sample that moved the arm:
 
-- latency: from the moment the sample was pulled from the inlet to the moment the last
-  control step it triggered was applied (MuJoCo stepped with the new action);
-- age: from the sample's timestamp (corrected by the inlet's clock offset) to that
-  moment, which adds the sender's and the network's delay;
+- latency: from the moment the sample was pulled from the inlet to the moment the action
+  that answers it went to the actuators: the first action computed from an observation
+  that shows the sample's target (at 50 Hz the second of the sample's two control steps);
+  where a sample triggers one step only, to the end of that step;
+- processing: from the pull to the end of all the control steps the sample triggered;
+- age: from the sample's timestamp (on LSL's ``local_clock``, corrected by the inlet's clock
+  offset) to the action, which adds the sender's and the transport's delay;
 - real-time factor: stream time advanced per wall time elapsed while following, and the
   drift of the lag between stream time and arrival (last tenth against first tenth).
 
@@ -41,7 +44,7 @@ from envs import task
 from snntd3_jax.imu.channels import STREAM_DEFAULTS, layout_from_channels
 from snntd3_jax.imu.holds import HoldCounter
 from snntd3_jax.imu.io import CsvOptions, choose_units
-from snntd3_jax.imu.lsl import StreamQuery, configure, find_stream, read_channels
+from snntd3_jax.imu.lsl import StreamNotFound, StreamQuery, configure, find_stream, read_channels
 from snntd3_jax.imu.mapping import DEFAULT_RADIUS
 from snntd3_jax.imu.online import OnlineTargets, StreamStop, UniformClock
 from snntd3_jax.imu.pipeline import ImuTargets
@@ -112,36 +115,38 @@ def stop_on_signals(stop: StopFlag):
 
 @dataclass
 class Timing:
-    """Per timed sample: arrival (s, local clock), latency and age (ms), stream time (s)."""
+    """Per timed sample: arrival (s, perf_counter), latency, processing and age (ms), stream time (s)."""
 
     arrival: list = field(default_factory=list)
     latency_ms: list = field(default_factory=list)
+    processing_ms: list = field(default_factory=list)
     age_ms: list = field(default_factory=list)
     stream_t: list = field(default_factory=list)
 
-    def add(self, arrival, done, stamp, stream_t):
+    def add(self, arrival: float, applied: float, done: float, age_s: float, stream_t: float) -> None:
         self.arrival.append(arrival)
-        self.latency_ms.append(1e3 * (done - arrival))
-        self.age_ms.append(1e3 * (done - stamp))
+        self.latency_ms.append(1e3 * (applied - arrival))
+        self.processing_ms.append(1e3 * (done - arrival))
+        self.age_ms.append(1e3 * age_s)
         self.stream_t.append(stream_t)
 
     def summary(self) -> dict:
-        """Percentiles of latency and age (ms), the real-time factor and the lag's drift (ms)."""
+        """Percentiles of latency, processing and age (ms), the real-time factor and the lag's drift (ms)."""
         if len(self.arrival) < 2:
             return {"timed_samples": len(self.arrival)}
-        lat, age = np.asarray(self.latency_ms), np.asarray(self.age_ms)
+        out = {"timed_samples": len(self.arrival)}
+        for name in ("latency_ms", "processing_ms", "age_ms"):
+            x = np.asarray(getattr(self, name))
+            out.update({f"{name}_p50": float(np.median(x)), f"{name}_p99": float(np.percentile(x, 99)), f"{name}_max": float(x.max())})
         wall, st = np.asarray(self.arrival), np.asarray(self.stream_t)
         lag = 1e3 * (wall - st)
         tenth = max(1, len(lag) // 10)
-        return {
-            "timed_samples": len(lat),
-            "latency_ms_p50": float(np.median(lat)), "latency_ms_p99": float(np.percentile(lat, 99)),
-            "latency_ms_max": float(lat.max()),
-            "age_ms_p50": float(np.median(age)), "age_ms_p99": float(np.percentile(age, 99)),
+        out.update({
             "followed_s": float(st[-1] - st[0]), "wall_s": float(wall[-1] - wall[0]),
             "real_time_factor": float((st[-1] - st[0]) / (wall[-1] - wall[0])) if wall[-1] > wall[0] else math.nan,
             "lag_drift_ms": float(np.median(lag[-tenth:]) - np.median(lag[:tenth])),
-        }  # fmt: skip
+        })  # fmt: skip
+        return out
 
 
 class LiveFollower:
@@ -163,7 +168,9 @@ class LiveFollower:
         self.offset = 0.0  # s: what turns the sender's timestamps into our clock's
         self.reconnects = 0
         self._status_at, self._status_count, self._status_lat = 0.0, 0, []
-        self._last_row, self._rows = None, 0  # the last uniform sample followed, and how many were
+        self._caught_up = False  # the calibration's backlog is followed: samples are timed
+        self._last_row, self._rows = None, 0  # the last uniform sample followed, and how many were counted for holds
+        self._pending: list = []  # uniform samples followed, not yet counted for holds nor sent to the views
 
     # -- the stream ----------------------------------------------------------------------
     def connect(self) -> None:
@@ -171,8 +178,10 @@ class LiveFollower:
         info, note = find_stream(self.config.query, self.config.timeout_s)
         if note:
             self.notes.append(note)
-        self._open(info)
-        full = self.inlet.info(timeout=max(self.config.timeout_s, 1.0))
+        try:
+            full = self._open(info)
+        except (self.pylsl.util.LostError, TimeoutError):
+            raise StreamNotFound(str(self.config.query), "the stream was announced but could not be opened (it closed?)") from None
         source = str(self.config.query)
         if full.channel_format() == self.pylsl.cf_string:
             raise ImuFormatError(source, f"stream of type {full.type() or '(none)'} carries text (a marker stream?), not IMU samples")
@@ -182,14 +191,22 @@ class LiveFollower:
         self.say(f"following {full.name()!r} (type {full.type()}, {full.channel_count()} channels, "
                  f"{full.nominal_srate():g} Hz) from {full.hostname()}; {self.layout.text}")  # fmt: skip
 
-    def _open(self, info) -> None:
+    def _open(self, info):
+        """Opens an inlet on ``info``; the stream's full info (with its description)."""
         pylsl = self.pylsl
-        self.inlet = pylsl.StreamInlet(info, max_buflen=60, recover=False, processing_flags=pylsl.proc_none)
-        self.inlet.open_stream(timeout=max(self.config.timeout_s, 1.0))
+        inlet = pylsl.StreamInlet(info, max_buflen=60, recover=False, processing_flags=pylsl.proc_none)
+        full = inlet.info(timeout=max(self.config.timeout_s, 1.0))
+        inlet.open_stream(timeout=max(self.config.timeout_s, 1.0))
+        self.inlet = inlet
+        # the clock offset (for the age figures only) takes a few probes: estimated beside the loop
+        threading.Thread(target=self._clock_offset, args=(inlet,), daemon=True).start()
+        return full
+
+    def _clock_offset(self, inlet) -> None:
         try:
-            self.offset = self.inlet.time_correction(timeout=1.0)
-        except Exception:  # noqa: BLE001 - a timeout: the age figures then assume one clock
-            self.offset = 0.0
+            self.offset = inlet.time_correction(timeout=5.0)
+        except Exception:  # noqa: BLE001 - a timeout or a lost stream: the age figures then assume one clock
+            pass
 
     def _reconnect(self, stop: StopFlag) -> bool:
         """After the outlet closed: waits up to the timeout for the stream to come back; whether it did."""
@@ -202,7 +219,11 @@ class LiveFollower:
             if found:
                 if found[0].channel_count() != self.info["channels"]:
                     raise StreamStop(str(self.config.query), f"came back with {found[0].channel_count()} channels instead of {self.info['channels']}")
-                self._open(found[0])
+                try:
+                    self._open(found[0])
+                except (self.pylsl.util.LostError, TimeoutError):  # the closing outlet, still announced
+                    time.sleep(0.1)
+                    continue
                 self.reconnects += 1
                 self.notes.append(f"the stream's outlet closed at t={t:.2f} s and came back after {time.monotonic() - lost:.1f} s")
                 self.say(self.notes[-1])
@@ -221,12 +242,13 @@ class LiveFollower:
             sample, stamp = self.inlet.pull_sample(timeout=POLL_S)
             if sample is None:
                 return None
-            self.queue.append((sample, stamp, self.clock()))
+            self.queue.append((sample, stamp, time.perf_counter(), self.clock()))
         samples, stamps = self.inlet.pull_chunk(timeout=0.0)
         if samples:
-            now = self.clock()
-            self.queue.extend((v, s, now) for v, s in zip(samples, stamps))
-        return self.queue.popleft()
+            now, lsl_now = time.perf_counter(), self.clock()
+            self.queue.extend((v, s, now, lsl_now) for v, s in zip(samples, stamps))
+        fresh = len(self.queue) == 1  # nothing else waited: the follower keeps up with the stream
+        return (*self.queue.popleft(), fresh)
 
     def run(self, stop: StopFlag) -> None:
         """Pulls and follows samples until the stream ends, stalls past the timeout, fails, or ``stop`` is set."""
@@ -236,7 +258,7 @@ class LiveFollower:
                 pulled = self._pull()
             except self.pylsl.util.LostError:
                 while self.queue and stop.reason is None:  # what arrived before the outlet closed
-                    self._follow(*self.queue.popleft(), stop)
+                    self._follow(*self.queue.popleft(), False, stop)
                 if stop.reason is not None or not self._reconnect(stop):
                     break
                 last = time.monotonic()
@@ -256,16 +278,16 @@ class LiveFollower:
             last = time.monotonic()
             self._follow(*pulled, stop)
 
-    def _follow(self, sample, stamp: float, arrival: float, stop: StopFlag) -> None:
+    def _follow(self, sample, stamp: float, arrival: float, lsl_arrival: float, fresh: bool, stop: StopFlag) -> None:
         try:
-            self._on_sample(sample, stamp, arrival)
+            self._on_sample(sample, stamp, arrival, lsl_arrival, fresh)
         except ImuFormatError as err:
             stop.set(err.problem)
         if self.config.status and arrival - self._status_at >= STATUS_S:
             self._status(arrival)
 
     # -- one sample ----------------------------------------------------------------------
-    def _on_sample(self, sample, stamp: float, arrival: float) -> None:
+    def _on_sample(self, sample, stamp: float, arrival: float, lsl_arrival: float, fresh: bool) -> None:
         if self.units is None:
             self.probe.append((stamp, sample))
             if stamp - self.probe[0][0] >= PROBE_S:
@@ -273,12 +295,21 @@ class LiveFollower:
             return
         self._status_count += 1
         before = self.loop.steps if self.loop is not None else 0
-        was_calibrated = self.targets.calibrated
+        # timed from the first sample after the calibration that found no backlog waiting
+        self._caught_up = self._caught_up or (fresh and self.targets.calibrated)
         rows = self._feed(stamp, sample)
-        if self.loop is not None and self.loop.steps > before and was_calibrated and rows <= CATCH_UP_ROWS:
-            done = self.clock()
-            self.timing.add(arrival, done, stamp + self.offset, self._last_row[0])
-            self._status_lat.append(1e3 * (done - arrival))
+        if self.loop is None:
+            return
+        steps = self.loop.steps - before
+        if steps and self._caught_up and rows <= CATCH_UP_ROWS:
+            done = time.perf_counter()
+            # the first action from an observation showing the new target: the second step's
+            applied = self.loop.applied_at[before + 1] if steps >= 2 else done
+            age = lsl_arrival + (applied - arrival) - (stamp + self.offset)
+            self.timing.add(arrival, applied, done, age, self._last_row[0])
+            self._status_lat.append(1e3 * (applied - arrival))
+        self._bookkeep()
+        self.loop.prepare()  # the next step's action and physics, before its sample comes
 
     def _start(self) -> None:
         """Chooses the units and the clock's rate from the probe, then feeds the probe through."""
@@ -330,11 +361,17 @@ class LiveFollower:
         while self.loop.instant(self.loop.steps + 1) + 1e-9 < t + self.uniform.period:
             if not self.loop.step(target):
                 raise StreamStop(str(self.config.query), self.loop.notes[-1])
-        self.holds.update(t, self.targets.gyr[self._rows])
-        self._rows += 1
         self._last_row = row
-        for view in self.views:
-            view.update(t, self.env.unwrapped.data.qpos, target, quat, self.env.unwrapped.fingertip())
+        self._pending.append((t, quat, target, self.env.unwrapped.data.qpos.copy(), self.loop.fingertips[-1]))
+
+    def _bookkeep(self) -> None:
+        """The hold count and the views, after the latency-critical part of a sample."""
+        for t, quat, target, qpos, tip in self._pending:
+            self.holds.update(t, self.targets.gyr[self._rows])
+            self._rows += 1
+            for view in self.views:
+                view.update(t, qpos, target, quat, tip)
+        self._pending.clear()
 
     def _open_views(self) -> None:
         from snntd3_jax.imu.view import View
@@ -368,6 +405,7 @@ class LiveFollower:
             raise ImuFormatError(source, f"no usable sample received ({stop_reason})")
         for row in self.targets.flush():
             self._on_row(row)
+        self._bookkeep()
         stream = self.targets.result()
         saved, notes = None, []
         for view in self.views:

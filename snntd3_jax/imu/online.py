@@ -91,15 +91,15 @@ class UniformClock:
 
     def push(self, t: float, gyr, acc, quat=None) -> list:
         self.counts.received += 1
-        values = np.concatenate([np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)])
-        if not np.all(np.isfinite(values)):
+        values = (*(float(v) for v in gyr), *(float(v) for v in acc))  # plain floats: a sample costs microseconds
+        if not all(math.isfinite(v) for v in values):
             self.counts.nan += 1
             return []
         if quat is not None:
             quat = np.asarray(quat, dtype=float)
         if self.t0 is None:
             self.t0, self._prev, self.n = float(t), (0.0, values, quat), 1
-            return [(0.0, values[:3], values[3:], quat)]
+            return [(0.0, np.array(values[:3]), np.array(values[3:]), _nlerp(quat, quat, 0.0))]
         rel = float(t) - self.t0
         t_prev, v_prev, q_prev = self._prev
         if rel <= t_prev:
@@ -110,10 +110,13 @@ class UniformClock:
             return []
         self._check_gap(rel, rel - t_prev)
         out = []
-        slope = (values - v_prev) / (rel - t_prev)
+        span = rel - t_prev
         while (g := self.n / self.rate_hz) <= rel + 1e-6 * self.period:
-            v = values if g >= rel else slope * (g - t_prev) + v_prev
-            out.append((g, v[:3], v[3:], _nlerp(q_prev, quat, (g - t_prev) / (rel - t_prev))))
+            if g >= rel:
+                v = values
+            else:  # numpy.interp's formula: slope * (x - x0) + y0
+                v = tuple((b - a) / span * (g - t_prev) + a for a, b in zip(v_prev, values))
+            out.append((g, np.array(v[:3]), np.array(v[3:]), _nlerp(q_prev, quat, (g - t_prev) / span)))
             self.n += 1
         self._prev = (rel, values, quat)
         return out
@@ -131,7 +134,7 @@ class UniformClock:
 
 
 def _nlerp(a, b, w):
-    """Normalised lerp between unit quaternions a and b (None or NaN gives what is known)."""
+    """Normalised lerp from quaternion a to b by the weight w in [0, 1] (None or NaN at either end: b as it is)."""
     if a is None or b is None:
         return b
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):

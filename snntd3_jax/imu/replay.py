@@ -188,12 +188,14 @@ class ClosedLoop:
         qpos0 = default_start_qpos(target0) if start_qpos is None else np.asarray(start_qpos, dtype=float)
         self.obs = self.base.reset_to(qpos0, np.zeros(3), target0)
         self.targets, self.fingertips, self.exec_ms = [target0], [self.base.fingertip()], []
+        self.applied_at: list[float] = []  # time.perf_counter() when each step's action went to the actuators
+        self._prepared = False  # the coming step's action is applied and its physics done
         self._grab()
 
     @property
     def steps(self) -> int:
-        """Control steps taken."""
-        return len(self.exec_ms)
+        """Control steps taken (a prepared step counts once its target is set)."""
+        return len(self.exec_ms) - self._prepared
 
     def instant(self, k: int) -> float:
         """Stream time (s) of control instant k (0 is the start)."""
@@ -209,23 +211,37 @@ class ClosedLoop:
             self.notes.append(f"video stopped: {reason}")
             self.writer = None
 
+    def prepare(self) -> None:
+        """The coming step's action and physics, ahead of its target: neither depends on it (the
+        target is a mocap body without contacts), so a live run can have them ready before the
+        sample that sets the target arrives. ``step`` does this itself when it was not done."""
+        if self._prepared or self.diverged:
+            return
+        tic = time.perf_counter()
+        action = self.policy(self.obs)
+        toc = time.perf_counter()
+        self.exec_ms.append(1e3 * (toc - tic))
+        self.applied_at.append(toc)
+        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        if action.shape != (3,) or not np.all(np.isfinite(action)):
+            raise ValueError(f"policy returned {action!r} at t={self.instant(self.steps - 1):.3f} s; expected 3 finite numbers")
+        self.base.advance(action)
+        self._prepared = True
+
     def step(self, target) -> bool:
         """One control step towards ``target`` (3,) m; False once the simulation has diverged (no more steps)."""
         if self.diverged:
             return False
-        tic = time.perf_counter()
-        action = self.policy(self.obs)
-        self.exec_ms.append(1e3 * (time.perf_counter() - tic))
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
-        if action.shape != (3,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"policy returned {action!r} at t={self.instant(self.steps - 1):.3f} s; expected 3 finite numbers")
+        self.prepare()
+        self._prepared = False
         self.base.set_target(target)
-        self.obs, _, terminated, _, _ = self.base.step(np.clip(action, -1.0, 1.0))
+        self.obs, tip = self.base.observe()
         self.targets.append(np.asarray(target, dtype=float))
-        self.fingertips.append(self.base.fingertip())
+        self.fingertips.append(tip)
         if self.steps % self.frame_every == 0:
             self._grab()
-        if terminated:
+        data = self.base.data
+        if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
             self.notes.append(f"simulation diverged (non-finite state) at t={self.instant(self.steps):.3f} s; replay stopped")
             self.diverged = True
         return not self.diverged

@@ -1,0 +1,224 @@
+"""Following a live stream over the loopback: the file replay's result, real-time pace, bad streams."""
+
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pylsl")
+
+from snntd3_jax.imu import imu_targets, replay, synthetic_recording  # noqa: E402
+from snntd3_jax.imu.live import LiveConfig, StopFlag, follow_stream  # noqa: E402
+from snntd3_jax.imu.lsl import Channel, StreamNotFound, StreamQuery, configure, stream_info  # noqa: E402
+from snntd3_jax.imu.recording import ImuFormatError  # noqa: E402
+from snntd3_jax.imu.stream import Samples, imu_samples, open_outlet, publish  # noqa: E402
+from snntd3_jax.imu.synthetic import SyntheticConfig, synthetic_stream  # noqa: E402
+from tests.helpers import ROOT  # noqa: E402
+
+configure("machine")  # loopback only, liblsl quiet
+SHORT = SyntheticConfig(n_holds=1, rest_s=2.0)  # about 5 s of stream
+RELEASED = ROOT / "checkpoints" / "reacher3d_snn"
+
+
+@pytest.fixture(scope="module")
+def policy():
+    from snntd3_jax.policy.loader import load_policy
+
+    return load_policy(RELEASED).numpy_policy()
+
+
+def _samples(config=SHORT, seed=3) -> Samples:
+    raw, _, _ = synthetic_stream(seed, config)
+    return imu_samples(raw.t, raw.gyr, raw.acc, raw.quat, rate_hz=config.rate_hz)
+
+
+def _send(parts, name, *, speed=10.0, pause_s=0.0, reopen=False, linger_s=0.3, stamps_from=None):
+    """A thread publishing ``parts`` (Samples each) one after the other under one stream name; between
+    parts it pauses, closing the outlet and opening a new one with the same source id if ``reopen``."""
+
+    def run():
+        outlet = open_outlet(parts[0], name, source_id=f"test-{name}")
+        outlet.wait_for_consumers(10.0)
+        start = None
+        for i, part in enumerate(parts):
+            if i:
+                if reopen:
+                    del outlet
+                    time.sleep(pause_s)
+                    outlet = open_outlet(part, name, source_id=f"test-{name}")
+                    outlet.wait_for_consumers(10.0)
+                else:
+                    time.sleep(pause_s)
+            from pylsl import local_clock
+
+            start = local_clock() if start is None else start
+            # stamps keep the recording's clock across the parts
+            t0 = part.t[0] - parts[0].t[0]
+            publish(outlet, part, speed=speed, start=start + t0)
+        time.sleep(linger_s)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
+
+
+def _split(samples: Samples, at_s: float, gap_s: float = 0.0):
+    """(head, tail) of ``samples`` at ``at_s`` s, the tail's clock moved ``gap_s`` later."""
+    k = int(np.searchsorted(samples.t - samples.t[0], at_s))
+    head = Samples(samples.t[:k], samples.values[:k], samples.channels, samples.rate_hz)
+    tail = Samples(samples.t[k:] + gap_s, samples.values[k:], samples.channels, samples.rate_hz)
+    return head, tail
+
+
+def _follow(policy, name, **kwargs):
+    lines = []
+    config = LiveConfig(StreamQuery("name", name), timeout_s=kwargs.pop("timeout_s", 2.0), status=False, **kwargs)
+    result = follow_stream(policy, config, StopFlag(), say=lines.append)
+    return result, lines
+
+
+def test_live_follows_like_the_file_replay(policy):
+    config = SyntheticConfig(n_holds=4)
+    raw, _, _ = synthetic_stream(11, config)
+    thread = _send([imu_samples(raw.t, raw.gyr, raw.acc, raw.quat, rate_hz=50.0)], "same", speed=10.0)
+    live, lines = _follow(policy, "same")
+    thread.join()
+    rec, truth = synthetic_recording(seed=11, config=config)
+    stream = imu_targets(rec)
+    offline = replay(policy, stream.t, stream.targets, stream.holds)
+    assert live.replay.steps == offline.steps and live.stream.calibration.description == stream.calibration.description
+    np.testing.assert_array_equal(live.stream.holds, stream.holds)
+    assert abs(live.replay.tracking_error_mm_median - offline.tracking_error_mm_median) <= 0.5
+    np.testing.assert_allclose(live.stream.targets, stream.targets, atol=1e-6)
+    assert live.live["stop_reason"].startswith("the stream ended") and live.live["counts"]["received"] == len(raw.t)
+    assert any(line.startswith("following 'same'") for line in lines)
+
+
+def test_real_time_pace_latency_and_no_drift(policy):
+    """A sender in its own process at real time (about 12 s of stream). The bounds here are twice the
+    targets (p50 1 ms, p99 5 ms): the suite shares two cores with a worker compiling XLA programs;
+    benchmarks/live_latency.py measures the targets over ten minutes."""
+    sender = subprocess.Popen([sys.executable, "-m", "snntd3_jax.imu.stream", "synthetic", "--holds", "2",
+                               "--name", "realtime", "--seed", "4"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        from pylsl import resolve_byprop
+
+        assert resolve_byprop("name", "realtime", minimum=1, timeout=60.0), sender.stderr.read()  # its start takes seconds
+        live, _ = _follow(policy, "realtime", timeout_s=2.0)
+    finally:
+        sender.wait(timeout=60)
+    figures = live.live
+    assert figures["timed_samples"] > 250  # the 6 s after the calibration at 50 Hz
+    assert abs(figures["real_time_factor"] - 1.0) <= 0.01, figures
+    assert abs(figures["lag_drift_ms"]) <= 5.0, figures
+    assert figures["latency_ms_p50"] <= 2.0 and figures["latency_ms_p99"] <= 10.0, figures
+    assert 0 < figures["age_ms_p50"] < 20.0, figures  # the sender's stamp to the action, one clock
+
+
+def test_a_stream_that_stalls_and_one_that_comes_back(policy):
+    head, tail = _split(_samples(), 3.0, gap_s=0.0)
+    thread = _send([head, tail], "stall", speed=5.0, pause_s=1.5)
+    stalled, lines = _follow(policy, "stall", timeout_s=3.0)
+    thread.join()
+    assert any("stalled for" in note and "resumed" in note for note in stalled.live["notes"]), stalled.live
+    assert any("no sample for 1 s" in line for line in lines)
+
+    head, tail = _split(_samples(), 3.0, gap_s=0.1)  # the outlet closes; 0.1 s of samples is lost
+    thread = _send([head, tail], "reopen", speed=5.0, pause_s=0.5, reopen=True)
+    back, _ = _follow(policy, "reopen", timeout_s=3.0)
+    thread.join()
+    assert back.live["reconnections"] == 1 and any("came back" in note for note in back.live["notes"])
+    assert back.live["counts"]["gaps"] == 1 and back.stream.t[-1] > 4.0  # bridged, followed to the end
+
+
+def test_samples_out_of_order_with_gaps_and_nan_are_bridged(policy):
+    s = _samples()
+    t, values = s.t.copy(), s.values.copy()
+    values[150, 0] = np.nan
+    t[160], t[161] = t[161], t[160]  # swapped: the later one is dropped
+    keep = np.ones(len(t), dtype=bool)
+    keep[180:190] = False  # a gap of 0.2 s
+    damaged = Samples(t[keep], values[keep], s.channels, s.rate_hz)
+    thread = _send([damaged], "damaged", speed=5.0)
+    live, _ = _follow(policy, "damaged")
+    thread.join()
+    counts = live.live["counts"]
+    assert (counts["nan"], counts["out_of_order"], counts["gaps"], counts["long_gaps"]) == (1, 1, 1, 0), counts
+    assert len(live.live["notes"]) == 3 and live.replay.steps > 400
+
+
+def _bare_outlet(name, channels, stream_type="IMU", fmt="double64", n=6):
+    from pylsl import StreamInfo, StreamOutlet
+
+    if channels is None:
+        return StreamOutlet(StreamInfo(name, stream_type, n, 50.0, fmt, f"test-{name}"))
+    return StreamOutlet(stream_info(name, stream_type, channels, 50.0, f"test-{name}"))
+
+
+def test_streams_that_cannot_be_followed_end_in_one_line(policy):
+    eeg = [Channel(label) for label in ("Fp1", "Fp2", "C3", "C4", "P3", "P4")]
+    cases = {
+        "not an IMU stream": _bare_outlet("eeg", eeg, "EEG"),
+        "without channel labels": _bare_outlet("bare", None),
+        "missing channel(s) ax, ay, az": _bare_outlet("three", [Channel(f"gyro_{a}", "rad/s") for a in "xyz"]),
+        "carries text": _bare_outlet("markers", None, "Markers", "string", 1),
+    }
+    for (phrase, outlet), name in zip(cases.items(), ("eeg", "bare", "three", "markers")):
+        with pytest.raises(ImuFormatError) as err:
+            _follow(policy, name)
+        text = str(err.value)
+        assert phrase in text and "\n" not in text and text.startswith(f"lsl:{name}: "), text
+        del outlet
+    tic = time.monotonic()
+    with pytest.raises(StreamNotFound, match="no stream with name 'nowhere' appeared within 0.5 s"):
+        _follow(policy, "nowhere", timeout_s=0.5)
+    assert time.monotonic() - tic < 3.0
+
+
+def test_a_stream_that_goes_silent_stops_with_the_results_so_far(policy):
+    head, _ = _split(_samples(), 4.0)
+    from pylsl import local_clock
+
+    outlet = open_outlet(head, "silent", source_id="test-silent")
+
+    def run():
+        outlet.wait_for_consumers(10.0)
+        publish(outlet, head, speed=5.0, start=local_clock())
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    live, _ = _follow(policy, "silent", timeout_s=1.0)  # the outlet stays open, silent
+    thread.join()
+    assert live.live["stop_reason"] == "no sample for 1 s" and live.stream.t[-1] > 3.5 and live.replay.steps > 300
+    del outlet
+
+
+def test_units_from_the_data_or_the_options(policy):
+    """A stream in deg/s and g without units in its metadata: the accelerometer is detected, the
+    gyroscope is assumed rad/s unless the option says deg/s (then the result equals the SI stream's)."""
+    raw, _, _ = synthetic_stream(3, SHORT)
+    myo = imu_samples(raw.t, raw.gyr, raw.acc, None, rate_hz=50.0, units="myo")
+
+    def follow(name, **kwargs):
+        def run():
+            outlet = open_outlet(myo, name, source_id=f"test-{name}", units=False)
+            outlet.wait_for_consumers(10.0)
+            publish(outlet, myo, speed=5.0)
+            time.sleep(0.3)
+
+        thread = threading.Thread(target=run, daemon=True)
+        thread.start()
+        try:
+            return _follow(policy, name, **kwargs)
+        finally:
+            thread.join()
+
+    from snntd3_jax.imu.io import CsvOptions
+
+    told, _ = follow("told", units=CsvOptions(gyro_unit="deg/s"))
+    assert "gyroscope deg/s (option)" in told.layout and "accelerometer g (detected" in told.layout
+    rec, _ = synthetic_recording(seed=3, config=SHORT)
+    np.testing.assert_allclose(told.stream.targets, imu_targets(rec).targets, atol=1e-6)
