@@ -93,12 +93,19 @@ class Reacher3DEnv(gym.Env):
         obs, distance, ground, self_collision, _ = self._state()
         return obs, distance, ground, self_collision
 
-    def _state(self):
-        """(obs, distance to the target m, ground and self-collision flags, fingertip (3,) m)."""
+    def kinematics(self) -> tuple:
+        """(qpos, qvel, fingertip, ground flag, self-collision flag) of the current state: the part of
+        an observation that does not depend on the target."""
         xp = SCALAR_NUMPY
         qpos, qvel = self.data.qpos.copy(), self.data.qvel.copy()
         elbow, tip = task.forward_kinematics(qpos, xp)
         ground, self_collision = task.collision_flags_at(elbow, tip, xp)
+        return qpos, qvel, tip, ground, self_collision
+
+    def _state(self, kinematics=None):
+        """(obs, distance to the target m, ground and self-collision flags, fingertip (3,) m)."""
+        xp = SCALAR_NUMPY
+        qpos, qvel, tip, ground, self_collision = self.kinematics() if kinematics is None else kinematics
         delta = self.target - tip
         distance = math.sqrt(delta.dot(delta))  # what numpy.linalg.norm computes for a vector
         within = np.float64(distance < self.success_radius)
@@ -163,9 +170,10 @@ class Reacher3DEnv(gym.Env):
         self.data.ctrl[:] = np.minimum(np.maximum(action, -1.0), 1.0)
         mujoco.mj_step(self.model, self.data)
 
-    def observe(self) -> tuple[np.ndarray, np.ndarray]:
-        """(observation (18,) float32 of the current state and target, fingertip (3,) m)."""
-        obs, _, _, _, tip = self._state()
+    def observe(self, kinematics=None) -> tuple[np.ndarray, np.ndarray]:
+        """(observation (18,) float32 of the current state and target, fingertip (3,) m);
+        ``kinematics``: what ``kinematics()`` returned for the current state, if computed before."""
+        obs, _, _, _, tip = self._state(kinematics)
         return obs, tip
 
     def step(self, action):

@@ -41,6 +41,24 @@ class ChannelLayout:
         quat = v[list(self.quat)] if self.quat is not None else None
         return v[list(self.gyro)], v[list(self.acc)], quat
 
+    def reader(self, units):
+        """A function of one sample's values as sent -> (gyr rad/s (3,), acc m/s^2 (3,), quat w, x, y, z
+        (4,) or None): what ``units.apply`` makes of ``split``, as one multiplication and one gather."""
+        from snntd3_jax.imu.io import ACC_UNITS, GYRO_UNITS, MYO_QUAT_SCALE
+
+        quat = list(self.quat or ())
+        if quat and units.quat_order == "xyzw":
+            quat = [quat[3], quat[0], quat[1], quat[2]]
+        index = np.array(list(self.gyro) + list(self.acc) + quat)
+        scale = np.array([GYRO_UNITS[units.gyro]] * 3 + [ACC_UNITS[units.acc]] * 3
+                         + [1.0 / MYO_QUAT_SCALE if units.quat_raw else 1.0] * len(quat))  # fmt: skip
+
+        def read(sample):
+            v = np.asarray(sample, dtype=float)[index] * scale
+            return v[:3], v[3:6], (v[6:] if quat else None)
+
+        return read
+
 
 def parse_stream_columns(text: str) -> tuple[str, ...]:
     """``"gx,gy,gz,ax,ay,az"`` -> roles, one per channel; ValueError naming the problem."""

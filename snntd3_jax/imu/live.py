@@ -319,6 +319,7 @@ class LiveFollower:
         if self.layout.quat is not None:
             cols["q"] = np.array([q for _, _, q in split])
         self.units = choose_units(cols, {"t": "s", **self.layout.hints}, self.config.units, STREAM_DEFAULTS, self.layout.quat_named)
+        self._read = self.layout.reader(self.units)
         _, _, acc_si, _ = self.units.apply(cols["t"], cols["g"], cols["a"])
         norm = float(np.nanmedian(np.linalg.norm(acc_si, axis=1)))
         if not 0.5 * GRAVITY < norm < 2.0 * GRAVITY:
@@ -338,12 +339,11 @@ class LiveFollower:
 
     def _feed(self, stamp: float, sample) -> int:
         """Takes one raw sample through clock, targets and arm; the number of uniform samples it completed."""
-        gyr, acc, quat = self.layout.split(sample)
-        _, gyr, acc, quat = self.units.apply(0.0, gyr[None], acc[None], None if quat is None else quat[None])
-        if np.nanmax(np.abs(gyr)) > Limits().max_gyr:
-            raise StreamStop(str(self.config.query), f"gyroscope reads {np.nanmax(np.abs(gyr)):.4g} rad/s, above "
+        gyr, acc, quat = self._read(sample)
+        if max(abs(gyr[0]), abs(gyr[1]), abs(gyr[2])) > Limits().max_gyr:  # (NaN compares False: bridged later)
+            raise StreamStop(str(self.config.query), f"gyroscope reads {max(abs(gyr)):.4g} rad/s, above "
                              f"{Limits().max_gyr:g}: wrong units (see --imu-gyro-unit)")  # fmt: skip
-        uniform = self.uniform.push(stamp, gyr[0], acc[0], None if quat is None else quat[0])
+        uniform = self.uniform.push(stamp, gyr, acc, quat)
         for row in uniform:
             for target_row in self.targets.push(*row):
                 self._on_row(target_row)

@@ -226,6 +226,7 @@ class ClosedLoop:
         if action.shape != (3,) or not np.all(np.isfinite(action)):
             raise ValueError(f"policy returned {action!r} at t={self.instant(self.steps - 1):.3f} s; expected 3 finite numbers")
         self.base.advance(action)
+        self._kinematics = self.base.kinematics()  # the observation's costly part does not need the target
         self._prepared = True
 
     def step(self, target) -> bool:
@@ -235,7 +236,7 @@ class ClosedLoop:
         self.prepare()
         self._prepared = False
         self.base.set_target(target)
-        self.obs, tip = self.base.observe()
+        self.obs, tip = self.base.observe(self._kinematics)
         self.targets.append(np.asarray(target, dtype=float))
         self.fingertips.append(tip)
         if self.steps % self.frame_every == 0:

@@ -96,12 +96,11 @@ class View:
 
 # -- the view process ---------------------------------------------------------------------------
 class _Inbox:
-    """Records read from stdin by a thread; ``latest()`` and the history the drawings need."""
+    """Records (RECORD float64s each) read from stdin by a thread; ``done`` at the end of the input."""
 
     def __init__(self, stream):
-        self.records: list[np.ndarray] = []
+        self.records: list[np.ndarray] = []  # only appended to (by one thread), so readers need no lock
         self.done = False
-        self._lock = threading.Lock()
         threading.Thread(target=self._read, args=(stream,), daemon=True).start()
 
     def _read(self, stream):
@@ -113,13 +112,9 @@ class _Inbox:
             if n:
                 rows = np.frombuffer(buffer[: n * size], dtype=np.float64).reshape(n, RECORD)
                 buffer = buffer[n * size :]
-                with self._lock:
-                    self.records.extend(rows)
+                self.records.extend(rows)
         self.done = True
 
-    def snapshot(self):
-        with self._lock:
-            return list(self.records)
 
 
 def _add_geom(scene, kind, size, pos, mat, rgba):
@@ -145,17 +140,17 @@ def draw_overlays(scene, history) -> None:
     for i, (a, b) in enumerate(zip(trail[:-1], trail[1:])):
         if np.linalg.norm(b - a) < 1e-6:
             continue
-        geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, [0, 0, 0], [0, 0, 0], eye, [0.2, 0.6, 1.0, 0.2 + 0.8 * i / TRAIL])
+        geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, [0, 0, 0], [0, 0, 0], eye, [0.3, 0.9, 1.0, 0.15 + 0.85 * i / len(trail)])
         if geom is None:
             return
-        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.0015, a, b)
+        mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.003, a, b)
     if history:
         rot = Q.to_matrix(history[-1][7:11])
         _add_geom(scene, mujoco.mjtGeom.mjGEOM_BOX, [0.03, 0.018, 0.008], IMU_AT, rot, [0.9, 0.9, 0.9, 1.0])
         for axis, rgba in zip(range(3), ([0.9, 0.1, 0.1, 1], [0.1, 0.8, 0.1, 1], [0.1, 0.3, 0.9, 1])):
             geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_ARROW, [0, 0, 0], [0, 0, 0], eye, rgba)
             if geom is not None:
-                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.004, IMU_AT, IMU_AT + (0.07 if axis == 0 else 0.04) * rot[:, axis])
+                mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_ARROW, 0.008, IMU_AT, IMU_AT + (0.07 if axis == 0 else 0.04) * rot[:, axis])
 
 
 def draw_error_strip(frame: np.ndarray, history, radius_m: float) -> np.ndarray:
@@ -199,30 +194,31 @@ def run_video(inbox: _Inbox, path: str, fps: float, size, plain: bool) -> dict:
     data = mujoco.MjData(model)
     renderer = mujoco.Renderer(model, size[1], size[0])
     writer, partial = _open_partial(Path(path), fps)
-    frames, next_t, seen = 0, None, 0
+    frames, next_t, idx = 0, None, 0
+    keep = int(ERROR_WINDOW_S * 200) + TRAIL  # records the drawings may need (up to 200 Hz)
     while True:
-        history = inbox.snapshot()
-        if len(history) > seen:
-            seen = len(history)
-            latest = history[-1]
-            next_t = latest[0] if next_t is None else next_t
-            if latest[0] >= next_t:
-                _arm_state(model, data, latest)
-                renderer.update_scene(data, camera="overview")
-                for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
-                    renderer.scene.flags[flag] = 0  # a tenth of the time of a frame on a software renderer
-                if not plain:
-                    draw_overlays(renderer.scene, history)
-                frame = renderer.render()
-                if not plain:
-                    frame = draw_error_strip(frame, history, task.SUCCESS_RADIUS)
-                while next_t <= latest[0] + 1e-9:  # a frame per 1/fps of stream time, repeated if rendering fell behind
-                    writer.append(frame)
-                    frames += 1
-                    next_t += 1.0 / fps
-        elif inbox.done:
-            break
-        else:
+        records, n = inbox.records, len(inbox.records)  # only ever appended to: the first n are stable
+        if next_t is None and n:
+            next_t = records[0][0]
+        drew = False
+        while n and records[n - 1][0] >= next_t - 1e-9:  # a frame per 1/fps of stream time
+            while idx + 1 < n and records[idx + 1][0] <= next_t + 1e-9:
+                idx += 1  # the state at the frame's time: the last record at or before it
+            history = records[max(0, idx + 1 - keep) : idx + 1]
+            _arm_state(model, data, history[-1])
+            renderer.update_scene(data, camera="overview")
+            for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION):
+                renderer.scene.flags[flag] = 0  # a tenth of the time of a frame on a software renderer
+            if not plain:
+                draw_overlays(renderer.scene, history)
+            frame = renderer.render()
+            writer.append(frame if plain else draw_error_strip(frame, history, task.SUCCESS_RADIUS))
+            frames += 1
+            next_t += 1.0 / fps
+            drew = True
+        if not drew:
+            if inbox.done:
+                break
             time.sleep(0.005)
     saved = writer.close()
     if partial is not None:
@@ -262,7 +258,7 @@ def run_window(inbox: _Inbox, fps: float) -> dict:
     data = mujoco.MjData(model)
     with mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False) as viewer:
         while viewer.is_running():
-            history = inbox.snapshot()
+            history = inbox.records[-TRAIL:]
             if history:
                 with viewer.lock():
                     _arm_state(model, data, history[-1])
