@@ -7,6 +7,9 @@ target constants and the replay come from ``envs``, which imports classic MuJoCo
     stream = imu_targets(rec, calibration="auto")           # calibrate, fuse, map, holds
     result = replay(policy, stream.t, stream.targets, stream.holds)
     plot_replay(result, "replay.png")
+
+Live streams (Lab Streaming Layer, the optional pylsl): ``online.py`` has the pipeline in
+incremental forms, ``live.py`` the follower, ``stream.py`` the sender, ``view.py`` the view.
 """
 
 from snntd3_jax.imu.calibration import Calibration, CalibrationError, calibrate
