@@ -283,6 +283,9 @@ class LiveFollower:
             self._on_sample(sample, stamp, arrival, lsl_arrival, fresh)
         except ImuFormatError as err:
             stop.set(err.problem)
+        except (ValueError, ArithmeticError, IndexError) as err:  # a defect we did not foresee: stop, keep the results
+            reason = " ".join(str(err).split())[:160] or type(err).__name__
+            stop.set(f"stopped by a sample that could not be used ({type(err).__name__}: {reason})")
         if self.config.status and arrival - self._status_at >= STATUS_S:
             self._status(arrival)
 

@@ -155,6 +155,9 @@ def run_live_evaluation(policy: Policy, args) -> int:
             live = follow_stream(_actor(policy, args), config, stop, say=lambda line: print(line, flush=True))
         except (ImuFormatError, LslUnavailable) as err:
             return _error(str(err))
+        except (ValueError, ArithmeticError, IndexError, OSError) as err:  # a defect we did not foresee: still one line
+            reason = " ".join(str(err).split()) or type(err).__name__
+            return _error(f"{args.imu}: cannot be followed ({type(err).__name__}: {reason[:160]})")
         print(f"stopped: {live.live['stop_reason']}")
         for note in live.live["notes"]:
             print(f"stream: {note}")

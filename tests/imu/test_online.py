@@ -73,6 +73,13 @@ def test_online_targets_equal_the_file_pipeline(raw, method, calibration):
     assert raw.t[first] - raw.t[0] >= window_end - 0.05
 
 
+def test_online_vqf_equals_its_batch_use(raw):
+    pytest.importorskip("vqf")
+    rec, _ = synthetic_recording(seed=5, config=CONFIG)
+    online, _, _ = _follow(raw, method="vqf")
+    np.testing.assert_allclose(online.result().targets, imu_targets(rec, method="vqf").targets, atol=1e-9)
+
+
 def test_uniform_clock_bridges_and_counts_defects():
     clock = UniformClock(50.0, max_bridge_s=1.0)
     g, a = np.zeros(3), np.array([0.0, 0.0, 9.81])
