@@ -31,7 +31,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Sequence
+from collections.abc import Sequence
 
 from _tables import fixed, markdown_table, show_and_save
 
@@ -135,9 +135,9 @@ def main(argv: Sequence[str] | None = None) -> dict:
     args = p.parse_args(argv)
     if not args.minutes > 0:
         p.error("--minutes must be positive")
-    try:
-        import pylsl  # noqa: F401
-    except ImportError:
+    import importlib.util
+
+    if importlib.util.find_spec("pylsl") is None:
         p.exit(2, 'error: this benchmark needs pylsl: pip install -e ".[live]"\n')
     result = measure(args.minutes, args.seed, args.checkpoint)
     show_and_save(result, render_markdown, args.json)

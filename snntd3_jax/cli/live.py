@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 
 LSL_PREFIX = "lsl:"
+VIEW_AUTO = "auto"  # --view without a path: a window where there is a display, else DEFAULT_VIEW_VIDEO
+DEFAULT_VIEW_VIDEO = Path("imu_view.mp4")
 
 
 def _seconds(text: str) -> float:
@@ -21,8 +23,6 @@ def _seconds(text: str) -> float:
 
 def add_live_options(p: argparse.ArgumentParser) -> None:
     """--view, --lsl-timeout and --lsl-scope."""
-    from snntd3_jax.policy.follow import DEFAULT_VIEW_VIDEO, VIEW_AUTO
-
     p.add_argument("--view", nargs="?", const=VIEW_AUTO, default=None, type=lambda s: s if s == VIEW_AUTO else Path(s),
                    metavar="VIDEO",
                    help="live stream: show the arm, the target and the IMU's orientation as it runs: MuJoCo's viewer where "

@@ -19,6 +19,7 @@ written, the frames, a note if something fell back or failed).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import subprocess
@@ -137,7 +138,7 @@ def draw_overlays(scene, history) -> None:
 
     eye = np.eye(3)
     trail = [r[4:7] for r in history[-TRAIL:]]
-    for i, (a, b) in enumerate(zip(trail[:-1], trail[1:])):
+    for i, (a, b) in enumerate(itertools.pairwise(trail)):
         if np.linalg.norm(b - a) < 1e-6:
             continue
         geom = _add_geom(scene, mujoco.mjtGeom.mjGEOM_CAPSULE, [0, 0, 0], [0, 0, 0], eye, [0.3, 0.9, 1.0, 0.15 + 0.85 * i / len(trail)])
@@ -257,6 +258,9 @@ def run_window(inbox: _Inbox, fps: float) -> dict:
     model = load_model()
     data = mujoco.MjData(model)
     with mujoco.viewer.launch_passive(model, data, show_left_ui=False, show_right_ui=False) as viewer:
+        with viewer.lock():  # the scene's own camera, as the videos show it (the mouse can still move it)
+            viewer.cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+            viewer.cam.fixedcamid = model.camera("overview").id
         while viewer.is_running():
             history = inbox.records[-TRAIL:]
             if history:

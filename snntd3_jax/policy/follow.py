@@ -117,6 +117,7 @@ def report(summary: dict, result, args) -> None:
 
 def live_config(args):
     """The ``LiveConfig`` of evaluate.py's options for ``--imu lsl:...``."""
+    from snntd3_jax.cli.live import DEFAULT_VIEW_VIDEO, VIEW_AUTO
     from snntd3_jax.imu.channels import parse_stream_columns
     from snntd3_jax.imu.io import CsvOptions
     from snntd3_jax.imu.live import LiveConfig
@@ -136,10 +137,6 @@ def live_config(args):
         scope=args.lsl_scope, view=view, view_path=None if view_path is None else str(view_path),
         video_path=None if args.video is None else str(args.video),
     )  # fmt: skip
-
-
-VIEW_AUTO = "auto"  # --view without a path: a window where there is a display, else DEFAULT_VIEW_VIDEO
-DEFAULT_VIEW_VIDEO = Path("imu_view.mp4")
 
 
 def run_live_evaluation(policy: Policy, args) -> int:

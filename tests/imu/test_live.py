@@ -207,7 +207,7 @@ def test_a_stream_that_goes_silent_stops_with_the_results_so_far(policy):
     live, _ = _follow(policy, "silent", timeout_s=1.0)  # the outlet stays open, silent
     thread.join()
     assert live.live["stop_reason"] == "no sample for 1 s" and live.stream.t[-1] > 3.5 and live.replay.steps > 300
-    del outlet
+    outlet = None  # closes it
 
 
 def test_units_from_the_data_or_the_options(policy):
