@@ -161,7 +161,7 @@ class LiveFollower:
         self.control_dt = check_control_dt(self.env, task.CONTROL_DT)
         self.views = []
         self.probe: list = []
-        self.queue: deque = deque()  # (sample, stamp, arrival) pulled from the inlet, not yet followed
+        self.queue: deque = deque()  # (sample, stamp, arrival on perf_counter, arrival on local_clock), pulled, not yet followed
         self.timing = Timing()
         self.notes: list[str] = []
         self.info = {}
