@@ -42,8 +42,8 @@ class ChannelLayout:
         return v[list(self.gyro)], v[list(self.acc)], quat
 
     def reader(self, units):
-        """A function of one sample's values as sent -> (gyr rad/s (3,), acc m/s^2 (3,), quat w, x, y, z
-        (4,) or None): what ``units.apply`` makes of ``split``, as one multiplication and one gather."""
+        """A function of one sample's values as sent -> (gyr rad/s, acc m/s^2, quat w, x, y, z or None),
+        lists of floats: what ``units.apply`` makes of ``split``, as one multiplication and one gather."""
         from snntd3_jax.imu.io import ACC_UNITS, GYRO_UNITS, MYO_QUAT_SCALE
 
         quat = list(self.quat or ())
@@ -54,7 +54,7 @@ class ChannelLayout:
                          + [1.0 / MYO_QUAT_SCALE if units.quat_raw else 1.0] * len(quat))  # fmt: skip
 
         def read(sample):
-            v = np.asarray(sample, dtype=float)[index] * scale
+            v = (np.asarray(sample, dtype=float)[index] * scale).tolist()  # floats on: cheaper than arrays of 3
             return v[:3], v[3:6], (v[6:] if quat else None)
 
         return read

@@ -289,74 +289,99 @@ class ComplementaryFilter:
 class KalmanFilter:
     """The error-state Kalman filter, one sample at a time (``update`` returns the orientation w, x, y, z).
 
-    ``still`` and ``mean_gyr`` as for ``ComplementaryFilter``.
+    ``still`` and ``mean_gyr`` as for ``ComplementaryFilter``. The 5 x 5 covariance is kept as
+    plain floats: at one sample per call, numpy's fixed cost per operation on such small
+    matrices outweighs the arithmetic (a live stream's every sample pays it).
     """
 
     def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
         self.params, self.dt = params, 1.0 / rate_hz
-        self.bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+        self.bias = [0.0, 0.0, 0.0] if gyro_bias is None else [float(v) for v in gyro_bias]
         prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
         self.sd = _Strapdown(q0, acc0, params.tau_acc_s, self.dt)
         self.q_inc = (1.0, 0.0, 0.0, 0.0)
         # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
-        self.P = np.diag([0.05**2, 0.05**2, prior**2, prior**2, prior**2])
+        diagonal = [0.05**2, 0.05**2, prior**2, prior**2, prior**2]
+        self.P = [[diagonal[i] if i == j else 0.0 for j in range(5)] for i in range(5)]
         self.Q_c = (params.gyr_noise * self.dt) ** 2
         self.Q_b = params.bias_walk**2 * self.dt
         self.R_acc = params.acc_noise**2
-        self.R_rest = params.rest_bias_noise**2 * np.eye(3)
-        self.H_rest = np.hstack([np.zeros((3, 2)), np.eye(3)])
+        self.R_rest = params.rest_bias_noise**2
         self.started = False
 
     def _predict(self, gyr):
-        """Turns the strapdown frame and grows the covariance over one sample period."""
-        bias, P, dt = self.bias, self.P, self.dt
-        self.sd.turn(gyr[0] - bias[0], gyr[1] - bias[1], gyr[2] - bias[2])
-        w, qx, qy, qz = _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
-        # predict: c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation
-        A = -dt * np.array(
-            [
-                [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
-                [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
-            ]
-        )
-        APbb = A @ P[2:, 2:]
-        Pcb = P[:2, 2:] + APbb
-        P[:2, :2] += A @ P[2:, :2] + P[:2, 2:] @ A.T + APbb @ A.T
-        P[0, 0] += self.Q_c
-        P[1, 1] += self.Q_c
-        P[:2, 2:] = Pcb
-        P[2:, :2] = Pcb.T
-        P[2, 2] += self.Q_b
-        P[3, 3] += self.Q_b
-        P[4, 4] += self.Q_b
+        """Turns the strapdown frame and grows the covariance over one sample period:
+        c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation."""
+        b, P, dt, sd = self.bias, self.P, self.dt, self.sd
+        sd.turn(gyr[0] - b[0], gyr[1] - b[1], gyr[2] - b[2])
+        w, qx, qy, qz = _mul(self.q_inc, (sd.w, sd.x, sd.y, sd.z))
+        A = ((-dt * (1 - 2 * (qy * qy + qz * qz)), -dt * (2 * (qx * qy - w * qz)), -dt * (2 * (qx * qz + w * qy))),
+             (-dt * (2 * (qx * qy + w * qz)), -dt * (1 - 2 * (qx * qx + qz * qz)), -dt * (2 * (qy * qz - w * qx))))  # fmt: skip
+        P2, P3, P4 = P[2], P[3], P[4]
+        APbb = [[a0 * P2[j] + a1 * P3[j] + a2 * P4[j] for j in (2, 3, 4)] for a0, a1, a2 in A]
+        cc = [[0.0, 0.0], [0.0, 0.0]]
+        for i in range(2):  # P_cc + A P_bc + P_cb A^T + A P_bb A^T
+            Ai, Pi, Mi = A[i], P[i], APbb[i]
+            for j in range(2):
+                Aj = A[j]
+                x = Ai[0] * P2[j] + Ai[1] * P3[j] + Ai[2] * P4[j]
+                y = Pi[2] * Aj[0] + Pi[3] * Aj[1] + Pi[4] * Aj[2]
+                z = Mi[0] * Aj[0] + Mi[1] * Aj[1] + Mi[2] * Aj[2]
+                cc[i][j] = Pi[j] + ((x + y) + z)
+        for i in range(2):
+            for j in range(3):
+                P[i][2 + j] = P[2 + j][i] = P[i][2 + j] + APbb[i][j]
+            P[i][0], P[i][1] = cc[i]
+        P[0][0] += self.Q_c
+        P[1][1] += self.Q_c
+        for k in (2, 3, 4):
+            P[k][k] += self.Q_b
+
+    def _rest(self, m) -> list:
+        """At rest the gyroscope reads its bias: the update by the measurement db = mean rate - bias; the error x (5)."""
+        P, b, r = self.P, self.bias, self.R_rest
+        (a, bb, c), (d, e, f), (g, h, k) = [[P[2 + i][2 + j] + (r if i == j else 0.0) for j in range(3)] for i in range(3)]
+        det = a * (e * k - f * h) - bb * (d * k - f * g) + c * (d * h - e * g)
+        inv = ((e * k - f * h) / det, (c * h - bb * k) / det, (bb * f - c * e) / det,
+               (f * g - d * k) / det, (a * k - c * g) / det, (c * d - a * f) / det,
+               (d * h - e * g) / det, (bb * g - a * h) / det, (a * e - bb * d) / det)  # fmt: skip
+        K = [[Pi[2] * inv[j] + Pi[3] * inv[3 + j] + Pi[4] * inv[6 + j] for j in range(3)] for Pi in P]
+        y = (m[0] - b[0], m[1] - b[1], m[2] - b[2])
+        P2, P3, P4 = P[2][:], P[3][:], P[4][:]
+        self.P = [[P[i][j] - (K[i][0] * P2[j] + K[i][1] * P3[j] + K[i][2] * P4[j]) for j in range(5)] for i in range(5)]
+        return [Ki[0] * y[0] + Ki[1] * y[1] + Ki[2] * y[2] for Ki in K]
 
     def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
         if self.started:
             self._predict(gyr)
         self.started = True
-        mean_gyr = np.asarray(mean_gyr, dtype=float)
-        x = np.zeros(5)
-        if still and np.linalg.norm(mean_gyr - self.bias) < self.params.rest_max_rate:
-            # at rest the gyroscope reads its bias: measurement db = mean rate - bias
-            K = self.P[:, 2:] @ np.linalg.inv(self.P[2:, 2:] + self.R_rest)
-            x = K @ (mean_gyr - self.bias)
-            self.P = (np.eye(5) - K @ self.H_rest) @ self.P
+        b = self.bias
+        m0, m1, m2 = (float(v) for v in mean_gyr)
+        x = [0.0] * 5
+        if still and math.sqrt((m0 - b[0]) ** 2 + (m1 - b[1]) ** 2 + (m2 - b[2]) ** 2) < self.params.rest_max_rate:
+            x = self._rest((m0, m1, m2))
         lp = self.sd.lowpass(acc)
         # measurement of the inclination error, relative to the correction already in x
         zx, zy = _inclination_error(self.q_inc, lp)
-        P, R_acc = self.P, self.R_acc
-        s00, s01, s11 = P[0, 0] + R_acc, P[0, 1], P[1, 1] + R_acc
+        P, R = self.P, self.R_acc
+        s00, s01, s11 = P[0][0] + R, P[0][1], P[1][1] + R
         det = s00 * s11 - s01 * s01
-        S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
-        K = P[:, :2] @ S_inv
-        x += K @ np.array([zx - x[0], zy - x[1]])
-        IKH = np.eye(5)
-        IKH[:, :2] -= K
-        self.P = IKH @ P @ IKH.T + R_acc * (K @ K.T)
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        K = [(Pi[0] * i00 + Pi[1] * i01, Pi[0] * i01 + Pi[1] * i11) for Pi in P]
+        e0, e1 = zx - x[0], zy - x[1]
+        x = [xi + (k0 * e0 + k1 * e1) for xi, (k0, k1) in zip(x, K)]
+        # Joseph form (I - K H) P (I - K H)^T + R K K^T, with H the first two rows of the identity
+        P0, P1 = P[0], P[1]
+        M = [[Pi[j] - (k0 * P0[j] + k1 * P1[j]) for j in range(5)] for Pi, (k0, k1) in zip(P, K)]
+        self.P = [[Mi[j] - (Mi[0] * K[j][0] + Mi[1] * K[j][1]) + R * (ki0 * K[j][0] + ki1 * K[j][1]) for j in range(5)]
+                  for Mi, (ki0, ki1) in zip(M, K)]  # fmt: skip
         # reset: move the estimated errors into the nominal state
         self.q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), self.q_inc))
-        self.bias += x[2:]
-        return _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
+        b[0] += x[2]
+        b[1] += x[3]
+        b[2] += x[4]
+        sd = self.sd
+        return _mul(self.q_inc, (sd.w, sd.x, sd.y, sd.z))
 
 
 class VqfFilter:

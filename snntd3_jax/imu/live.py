@@ -44,7 +44,7 @@ from envs import task
 from snntd3_jax.imu.channels import STREAM_DEFAULTS, layout_from_channels
 from snntd3_jax.imu.holds import HoldCounter
 from snntd3_jax.imu.io import CsvOptions, choose_units
-from snntd3_jax.imu.lsl import StreamNotFound, StreamQuery, configure, find_stream, read_channels
+from snntd3_jax.imu.lsl import StreamNotFound, StreamQuery, configure, find_stream, read_channels, resolve
 from snntd3_jax.imu.mapping import DEFAULT_RADIUS
 from snntd3_jax.imu.online import OnlineTargets, StreamStop, UniformClock
 from snntd3_jax.imu.pipeline import ImuTargets
@@ -166,7 +166,7 @@ class LiveFollower:
         self.notes: list[str] = []
         self.info = {}
         self.offset = 0.0  # s: what turns the sender's timestamps into our clock's
-        self.reconnects = 0
+        self.reconnects, self._uid = 0, ""  # the uid: of the outlet followed
         self._status_at, self._status_count, self._status_lat = 0.0, 0, []
         self._caught_up = False  # the calibration's backlog is followed: samples are timed
         self._last_row, self._rows = None, 0  # the last uniform sample followed, and how many were counted for holds
@@ -197,7 +197,7 @@ class LiveFollower:
         inlet = pylsl.StreamInlet(info, max_buflen=60, recover=False, processing_flags=pylsl.proc_none)
         full = inlet.info(timeout=max(self.config.timeout_s, 1.0))
         inlet.open_stream(timeout=max(self.config.timeout_s, 1.0))
-        self.inlet = inlet
+        self.inlet, self._uid = inlet, info.uid()
         # the clock offset (for the age figures only) takes a few probes: estimated beside the loop
         threading.Thread(target=self._clock_offset, args=(inlet,), daemon=True).start()
         return full
@@ -215,7 +215,7 @@ class LiveFollower:
         query = StreamQuery("source_id", self.info["source_id"]) if self.info.get("source_id") else self.config.query
         lost, deadline = time.monotonic(), time.monotonic() + self.config.timeout_s
         while stop.reason is None and time.monotonic() < deadline:
-            found = self.pylsl.resolve_byprop(query.prop, query.value, minimum=1, timeout=max(0.05, min(0.5, deadline - time.monotonic())))
+            found = resolve(query, min(0.5, deadline - time.monotonic()), skip_uids=(self._uid,))
             if found:
                 if found[0].channel_count() != self.info["channels"]:
                     raise StreamStop(str(self.config.query), f"came back with {found[0].channel_count()} channels instead of {self.info['channels']}")
@@ -344,7 +344,7 @@ class LiveFollower:
         """Takes one raw sample through clock, targets and arm; the number of uniform samples it completed."""
         gyr, acc, quat = self._read(sample)
         if max(abs(gyr[0]), abs(gyr[1]), abs(gyr[2])) > Limits().max_gyr:  # (NaN compares False: bridged later)
-            raise StreamStop(str(self.config.query), f"gyroscope reads {max(abs(gyr)):.4g} rad/s, above "
+            raise StreamStop(str(self.config.query), f"gyroscope reads {max(abs(v) for v in gyr):.4g} rad/s, above "
                              f"{Limits().max_gyr:g}: wrong units (see --imu-gyro-unit)")  # fmt: skip
         uniform = self.uniform.push(stamp, gyr, acc, quat)
         for row in uniform:

@@ -20,6 +20,7 @@ name a configuration file), that file is used as it is.
 from __future__ import annotations
 
 import os
+import time
 from dataclasses import dataclass
 
 from snntd3_jax.imu.recording import ImuFormatError
@@ -97,11 +98,31 @@ def parse_source(text: str) -> StreamQuery | None:
     return StreamQuery(prop, value)
 
 
+def resolve(query: StreamQuery, timeout_s: float, *, skip_uids: tuple[str, ...] = (), poll_s: float = 0.05) -> list:
+    """The StreamInfos matching ``query`` seen within ``timeout_s`` s (as soon as one is), less those
+    whose uid is in ``skip_uids`` (an outlet that closed, still announced for a while).
+
+    A continuous resolver polled against our own deadline: ``pylsl.resolve_byprop`` that finds
+    nothing overruns its timeout by seconds when discovery is limited to this machine.
+    """
+    pylsl = require_pylsl()
+    resolver = pylsl.ContinuousResolver(query.prop, query.value)
+    deadline = time.monotonic() + max(timeout_s, 0.0)
+    try:
+        while True:
+            found = [info for info in resolver.results() if info.uid() not in skip_uids]
+            if found or time.monotonic() >= deadline:
+                return found
+            time.sleep(min(poll_s, max(deadline - time.monotonic(), 0.0)))
+    finally:
+        del resolver
+
+
 def find_stream(query: StreamQuery, timeout_s: float):
     """(StreamInfo, note): the first stream matching ``query`` within ``timeout_s`` s; the note
     says when several matched (the one taken is named). StreamNotFound after the timeout."""
     pylsl = require_pylsl()
-    found = pylsl.resolve_byprop(query.prop, query.value, minimum=1, timeout=max(timeout_s, 0.0))
+    found = resolve(query, timeout_s)
     if not found:
         others = sorted({f"{s.name()} ({s.type()})" for s in pylsl.resolve_streams(wait_time=0.2)})
         seen = f"; streams seen: {', '.join(others)[:200]}" if others else "; no LSL stream is visible"

@@ -34,6 +34,7 @@ from snntd3_jax.imu.mapping import DEFAULT_RADIUS, TargetMap, orientation_to_tar
 from snntd3_jax.imu.pipeline import MIN_DURATION_S, ORIENTATIONS, ImuTargets, device_offset, device_quaternions, trials
 from snntd3_jax.imu.recording import ImuFormatError, Limits, Recording
 
+_NO_QUAT = (math.nan,) * 4
 AUTO_WAIT_S = 10.0  # s: --calibration auto takes the stillest window of this much stream if no rest began in it
 
 
@@ -75,7 +76,7 @@ class UniformClock:
 
     ``push(t, gyr, acc, quat)`` takes one raw sample (t in s on the stream's clock; quat may
     be None) and returns the uniform samples it completes, as (t, gyr, acc, quat) with t in
-    s since the first sample: a uniform sample at time g is completed by the first raw
+    s since the first sample and the values as tuples of floats: a uniform sample at time g is completed by the first raw
     sample at or after g (within a millionth of a period) and interpolated linearly from it
     and the one before, the formula of ``numpy.interp`` (quaternions by normalised lerp).
     A gap longer than ``max_bridge_s`` raises ``StreamStop``.
@@ -96,10 +97,10 @@ class UniformClock:
             self.counts.nan += 1
             return []
         if quat is not None:
-            quat = np.asarray(quat, dtype=float)
+            quat = tuple(float(v) for v in quat)
         if self.t0 is None:
             self.t0, self._prev, self.n = float(t), (0.0, values, quat), 1
-            return [(0.0, np.array(values[:3]), np.array(values[3:]), _nlerp(quat, quat, 0.0))]
+            return [(0.0, values[:3], values[3:], _nlerp(quat, quat, 0.0))]
         rel = float(t) - self.t0
         t_prev, v_prev, q_prev = self._prev
         if rel <= t_prev:
@@ -116,7 +117,7 @@ class UniformClock:
                 v = values
             else:  # numpy.interp's formula: slope * (x - x0) + y0
                 v = tuple((b - a) / span * (g - t_prev) + a for a, b in zip(v_prev, values))
-            out.append((g, np.array(v[:3]), np.array(v[3:]), _nlerp(q_prev, quat, (g - t_prev) / span)))
+            out.append((g, v[:3], v[3:], _nlerp(q_prev, quat, (g - t_prev) / span)))
             self.n += 1
         self._prev = (rel, values, quat)
         return out
@@ -134,15 +135,16 @@ class UniformClock:
 
 
 def _nlerp(a, b, w):
-    """Normalised lerp from quaternion a to b by the weight w in [0, 1] (None or NaN at either end: b as it is)."""
-    if a is None or b is None:
+    """Normalised lerp from quaternion a to b (4 floats each) by the weight w in [0, 1] (None or
+    NaN at either end: b as it is)."""
+    if a is None or b is None or not all(math.isfinite(v) for v in (*a, *b)):
         return b
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return b
-    if float(a @ b) < 0.0:
-        b = -b
-    q = a + (b - a) * min(max(w, 0.0), 1.0)
-    return q / np.linalg.norm(q)
+    if a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0.0:
+        b = tuple(-v for v in b)
+    w = min(max(w, 0.0), 1.0)
+    q = [x + (y - x) * w for x, y in zip(a, b)]
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return tuple(v / norm for v in q)
 
 
 def ready_to_calibrate(mode: str, seconds, t, detector_runs, rate_hz: float) -> bool:
@@ -194,9 +196,9 @@ class OnlineTargets:
 
     def push(self, t: float, gyr, acc, quat=None) -> list:
         self.t.append(float(t))
-        self.gyr.append(np.asarray(gyr, dtype=float))
-        self.acc.append(np.asarray(acc, dtype=float))
-        self.quat_dev.append(np.full(4, np.nan) if quat is None else np.asarray(quat, dtype=float))
+        self.gyr.append(gyr)
+        self.acc.append(acc)
+        self.quat_dev.append(_NO_QUAT if quat is None else quat)
         if self.calibrated:
             return [self._follow(len(self.t) - 1)]
         if self.mode in ("rest", "auto") and not self._still_ended:
@@ -209,7 +211,8 @@ class OnlineTargets:
 
     def recording(self) -> Recording:
         """The uniform samples so far as a ``Recording`` (fmt "lsl")."""
-        quat = np.asarray(self.quat_dev) if self.method == "device" or np.isfinite(self.quat_dev).any() else None
+        quat = np.asarray(self.quat_dev, dtype=float).reshape(-1, 4)
+        quat = quat if self.method == "device" or np.isfinite(quat).any() else None
         return Recording(t=np.asarray(self.t), gyr=np.asarray(self.gyr).reshape(-1, 3), acc=np.asarray(self.acc).reshape(-1, 3),
                          rate_hz=self.rate_hz, quat=quat, source=self.source, fmt="lsl")  # fmt: skip
 
@@ -243,7 +246,7 @@ class OnlineTargets:
 
     def _follow(self, k: int):
         if self.method == "device":
-            q = self.quat_dev[k]
+            q = np.asarray(self.quat_dev[k], dtype=float)
             if np.all(np.isfinite(q)) and 0.5 < np.linalg.norm(q) < 2.0:  # else hold the last one
                 q = q / np.linalg.norm(q)
                 self._last_dev = -q if float(q @ self._last_dev) < 0.0 else q
