@@ -46,6 +46,8 @@ MEASURES: dict[str, Measure] = {
     "scan": Measure("scan of N members: time / time(1 member)", "<= 2.0", "scan"),
     "broad": Measure("BROAD orientation error, ours, mean of trials", "<= 2.5 deg", "broad"),
     "imu": Measure("IMU replay (synthetic stream): success at 5 mm", "-", "imu"),
+    "live": Measure("live IMU over LSL (2-core CPU): latency median / p99; real-time factor", "<= 1 ms / <= 5 ms; 1.00 +- 0.01",
+                    "imu"),
     "sim2sim": Measure("sim to sim, identical episodes: held on MJX / classic MuJoCo, same held outcome", "-", "sim2sim"),
     "energy": Measure("energy proxy per action, SAN / same-size MLP", "-", "energy"),
     "posture": Measure("targets beyond the elbow-up pose's reach held, from that pose / from rest", "-", "posture"),
@@ -204,6 +206,13 @@ def energy(data: dict) -> list[Headline]:
 
 def imu(data: dict) -> list[Headline]:
     return [Headline("imu", f"{data['success_rate']:.2f} over {data['trials']} holds", -data["success_rate"])]
+
+
+def live_latency(data: dict) -> list[Headline]:
+    live, ok = data["live"], data["checks"]
+    value = f"{live['latency_ms_p50']:.2f} / {live['latency_ms_p99']:.2f} ms; {live['real_time_factor']:.4f}"
+    met = ok["latency_p50"] and ok["latency_p99"] and ok["real_time_factor"] and ok.get("whole_stream", True)
+    return [Headline("live", value, live["latency_ms_p50"], met)]
 
 
 def sim2sim(data: dict) -> list[Headline]:

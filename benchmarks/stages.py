@@ -9,12 +9,12 @@ that shows it (``page``, a key of ``PAGES``).
 
 A stage script with fixed arguments is one entry through ``script_stage``, e.g.::
 
-    script_stage("live_latency", live_latency, "live_latency.py: ...", "--json", "{json}",
-                 page="exec", headline=headlines.live_latency)
+    script_stage("energy", energy_table, "energy_table.py: ...", "--checkpoint", CHECKPOINT, "--json", "{json}",
+                 page="energy", headline=headlines.energy)
 
-with ``live_latency`` imported from benchmarks above and ``render_markdown(data)`` in the
-script; then a block ``<!-- rendered: live_latency -->`` on its page shows the table once
-``benchmarks/results/live_latency.json`` exists.
+with ``energy_table`` imported from benchmarks above and ``render_markdown(data)`` in the
+script; then a block ``<!-- rendered: energy -->`` on its page shows the table once
+``benchmarks/results/energy.json`` exists.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Callable
 
 from benchmarks import (
     classic_step, cli_runs, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
-    following, headlines, imu_broad, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
+    following, headlines, imu_broad, live_latency, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
     sim2sim_table, train_throughput,
 )
 from benchmarks.runner import load_json, python_command, run_command, script_run
@@ -237,6 +237,9 @@ STAGES: dict[str, Stage] = _registry(
     Stage("imu", "evaluate.py --imu synthetic: the released SAN following an IMU stream",
           script_run("evaluate.py", "--checkpoint", CHECKPOINT, "--imu", "synthetic", "--json", "{json}", name="imu"),
           cli_runs.render_imu, headline=headlines.imu, page="imu"),
+    script_stage("live_latency", live_latency, "live_latency.py: the released SAN following a live LSL stream over the "
+                 "loopback for 10 minutes: latency, real-time factor, drift, against the file replay (CPU; extra: live)",
+                 "--json", "{json}", page="imu", headline=headlines.live_latency, opt_in=True),
     Stage("sim2sim", "sim2sim_table.py: the released SAN on MJX and classic MuJoCo, 1,000 identical episodes "
           "(--sim2sim-checkpoint)", run_sim2sim, sim2sim_table.render_markdown, headline=headlines.sim2sim,
           page="sim2sim"),

@@ -41,6 +41,7 @@ correlation the motion creates between tilt and bias, also while moving.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -117,12 +118,6 @@ def rest_windows(gyr, acc, rate_hz: float, params: FusionParams = DEFAULT_PARAMS
     still[w - 1 :] = (dev_g < params.rest_gyr_dev) & (dev_a < params.rest_acc_dev)
     mean_gyr[w - 1 :] = mg
     return still, mean_gyr
-
-
-def _initial_tilt(acc, rate_hz):
-    """Tilt quaternion from the mean accelerometer of the first 0.1 s."""
-    m = max(1, round(0.1 * rate_hz))
-    return Q.from_tilt(np.mean(acc[:m], axis=0))
 
 
 class _Strapdown:
@@ -223,92 +218,216 @@ def _inclination_error(q_inc, lp):
     return ay / s * ang, -ax / s * ang
 
 
+class RestDetector:
+    """``rest_windows`` one sample at a time: feed a sample, get (still, mean_gyr) for it.
+
+    Keeps the running sums and the last ``w`` of them, so each sample costs the same
+    subtractions ``rest_windows`` makes from its cumulative sums (the same floats, in the same
+    order: its results are reproduced exactly).
+    """
+
+    def __init__(self, rate_hz: float, params: FusionParams = DEFAULT_PARAMS):
+        self.params = params
+        self.w = max(2, round(params.rest_window_s * rate_hz))
+        # running sums (gyr, |gyr|^2, acc, |acc|^2) up to each of the last w + 1 samples
+        self._sums = deque([((0.0, 0.0, 0.0), 0.0, (0.0, 0.0, 0.0), 0.0)])
+
+    def update(self, gyr, acc) -> tuple[bool, tuple[float, float, float]]:
+        """(still, window mean of the gyroscope in rad/s) over the window ending at this sample."""
+        g1, g2, a1, a2 = self._sums[-1]
+        gx, gy, gz = (float(v) for v in gyr)
+        ax, ay, az = (float(v) for v in acc)
+        entry = ((g1[0] + gx, g1[1] + gy, g1[2] + gz), g2 + (gx * gx + gy * gy + gz * gz),
+                 (a1[0] + ax, a1[1] + ay, a1[2] + az), a2 + (ax * ax + ay * ay + az * az))  # fmt: skip
+        self._sums.append(entry)
+        if len(self._sums) <= self.w:
+            return False, (0.0, 0.0, 0.0)
+        old = self._sums.popleft()
+        w = self.w
+        mean_g, dev_g = _window(entry[0], entry[1], old[0], old[1], w)
+        _, dev_a = _window(entry[2], entry[3], old[2], old[3], w)
+        return bool(dev_g < self.params.rest_gyr_dev and dev_a < self.params.rest_acc_dev), mean_g
+
+
+def _window(s1, s2, o1, o2, w):
+    """(mean (3 floats), RMS deviation) over a window from running sums, as ``rest_windows`` computes them."""
+    m = ((s1[0] - o1[0]) / w, (s1[1] - o1[1]) / w, (s1[2] - o1[2]) / w)
+    var = (s2 - o2) / w - (m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
+    return m, math.sqrt(max(var, 0.0))
+
+
+class ComplementaryFilter:
+    """The complementary filter, one sample at a time (``update`` returns the orientation w, x, y, z).
+
+    ``still`` and ``mean_gyr`` are the rest detection's results for the sample (``RestDetector``
+    or ``rest_windows``); the first sample only starts the low-pass.
+    """
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        self.params = params
+        self.bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+        dt = 1.0 / rate_hz
+        self.k_bias = 1.0 - math.exp(-dt / params.rest_bias_tau_s)
+        self.sd = _Strapdown(q0, acc0, params.tau_acc_s, dt)
+        self.q_inc = (1.0, 0.0, 0.0, 0.0)
+        self.started = False
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        mean_gyr = np.asarray(mean_gyr, dtype=float)
+        bias = self.bias
+        if still and np.linalg.norm(mean_gyr - bias) < self.params.rest_max_rate:
+            bias += self.k_bias * (mean_gyr - bias)
+        if self.started:
+            self.sd.turn(gyr[0] - bias[0], gyr[1] - bias[1], gyr[2] - bias[2])
+        self.started = True
+        lp = self.sd.lowpass(acc)
+        cx, cy = _inclination_error(self.q_inc, lp)
+        self.q_inc = _normalized(_mul(_horizontal_turn(cx, cy), self.q_inc))
+        return _mul(self.q_inc, (self.sd.w, self.sd.x, self.sd.y, self.sd.z))
+
+
+class KalmanFilter:
+    """The error-state Kalman filter, one sample at a time (``update`` returns the orientation w, x, y, z).
+
+    ``still`` and ``mean_gyr`` as for ``ComplementaryFilter``. The 5 x 5 covariance is kept as
+    plain floats: at one sample per call, numpy's fixed cost per operation on such small
+    matrices outweighs the arithmetic (a live stream's every sample pays it).
+    """
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        self.params, self.dt = params, 1.0 / rate_hz
+        self.bias = [0.0, 0.0, 0.0] if gyro_bias is None else [float(v) for v in gyro_bias]
+        prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
+        self.sd = _Strapdown(q0, acc0, params.tau_acc_s, self.dt)
+        self.q_inc = (1.0, 0.0, 0.0, 0.0)
+        # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
+        diagonal = [0.05**2, 0.05**2, prior**2, prior**2, prior**2]
+        self.P = [[diagonal[i] if i == j else 0.0 for j in range(5)] for i in range(5)]
+        self.Q_c = (params.gyr_noise * self.dt) ** 2
+        self.Q_b = params.bias_walk**2 * self.dt
+        self.R_acc = params.acc_noise**2
+        self.R_rest = params.rest_bias_noise**2
+        self.started = False
+
+    def _predict(self, gyr):
+        """Turns the strapdown frame and grows the covariance over one sample period:
+        c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation."""
+        b, P, dt, sd = self.bias, self.P, self.dt, self.sd
+        sd.turn(gyr[0] - b[0], gyr[1] - b[1], gyr[2] - b[2])
+        w, qx, qy, qz = _mul(self.q_inc, (sd.w, sd.x, sd.y, sd.z))
+        A = ((-dt * (1 - 2 * (qy * qy + qz * qz)), -dt * (2 * (qx * qy - w * qz)), -dt * (2 * (qx * qz + w * qy))),
+             (-dt * (2 * (qx * qy + w * qz)), -dt * (1 - 2 * (qx * qx + qz * qz)), -dt * (2 * (qy * qz - w * qx))))  # fmt: skip
+        P2, P3, P4 = P[2], P[3], P[4]
+        APbb = [[a0 * P2[j] + a1 * P3[j] + a2 * P4[j] for j in (2, 3, 4)] for a0, a1, a2 in A]
+        cc = [[0.0, 0.0], [0.0, 0.0]]
+        for i in range(2):  # P_cc + A P_bc + P_cb A^T + A P_bb A^T
+            Ai, Pi, Mi = A[i], P[i], APbb[i]
+            for j in range(2):
+                Aj = A[j]
+                x = Ai[0] * P2[j] + Ai[1] * P3[j] + Ai[2] * P4[j]
+                y = Pi[2] * Aj[0] + Pi[3] * Aj[1] + Pi[4] * Aj[2]
+                z = Mi[0] * Aj[0] + Mi[1] * Aj[1] + Mi[2] * Aj[2]
+                cc[i][j] = Pi[j] + ((x + y) + z)
+        for i in range(2):
+            for j in range(3):
+                P[i][2 + j] = P[2 + j][i] = P[i][2 + j] + APbb[i][j]
+            P[i][0], P[i][1] = cc[i]
+        P[0][0] += self.Q_c
+        P[1][1] += self.Q_c
+        for k in (2, 3, 4):
+            P[k][k] += self.Q_b
+
+    def _rest(self, m) -> list:
+        """At rest the gyroscope reads its bias: the update by the measurement db = mean rate - bias; the error x (5)."""
+        P, b, r = self.P, self.bias, self.R_rest
+        (a, bb, c), (d, e, f), (g, h, k) = [[P[2 + i][2 + j] + (r if i == j else 0.0) for j in range(3)] for i in range(3)]
+        det = a * (e * k - f * h) - bb * (d * k - f * g) + c * (d * h - e * g)
+        inv = ((e * k - f * h) / det, (c * h - bb * k) / det, (bb * f - c * e) / det,
+               (f * g - d * k) / det, (a * k - c * g) / det, (c * d - a * f) / det,
+               (d * h - e * g) / det, (bb * g - a * h) / det, (a * e - bb * d) / det)  # fmt: skip
+        K = [[Pi[2] * inv[j] + Pi[3] * inv[3 + j] + Pi[4] * inv[6 + j] for j in range(3)] for Pi in P]
+        y = (m[0] - b[0], m[1] - b[1], m[2] - b[2])
+        P2, P3, P4 = P[2][:], P[3][:], P[4][:]
+        self.P = [[P[i][j] - (K[i][0] * P2[j] + K[i][1] * P3[j] + K[i][2] * P4[j]) for j in range(5)] for i in range(5)]
+        return [Ki[0] * y[0] + Ki[1] * y[1] + Ki[2] * y[2] for Ki in K]
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        if self.started:
+            self._predict(gyr)
+        self.started = True
+        b = self.bias
+        m0, m1, m2 = (float(v) for v in mean_gyr)
+        x = [0.0] * 5
+        if still and math.sqrt((m0 - b[0]) ** 2 + (m1 - b[1]) ** 2 + (m2 - b[2]) ** 2) < self.params.rest_max_rate:
+            x = self._rest((m0, m1, m2))
+        lp = self.sd.lowpass(acc)
+        # measurement of the inclination error, relative to the correction already in x
+        zx, zy = _inclination_error(self.q_inc, lp)
+        P, R = self.P, self.R_acc
+        s00, s01, s11 = P[0][0] + R, P[0][1], P[1][1] + R
+        det = s00 * s11 - s01 * s01
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        K = [(Pi[0] * i00 + Pi[1] * i01, Pi[0] * i01 + Pi[1] * i11) for Pi in P]
+        e0, e1 = zx - x[0], zy - x[1]
+        x = [xi + (k0 * e0 + k1 * e1) for xi, (k0, k1) in zip(x, K)]
+        # Joseph form (I - K H) P (I - K H)^T + R K K^T, with H the first two rows of the identity
+        P0, P1 = P[0], P[1]
+        M = [[Pi[j] - (k0 * P0[j] + k1 * P1[j]) for j in range(5)] for Pi, (k0, k1) in zip(P, K)]
+        self.P = [[Mi[j] - (Mi[0] * K[j][0] + Mi[1] * K[j][1]) + R * (ki0 * K[j][0] + ki1 * K[j][1]) for j in range(5)]
+                  for Mi, (ki0, ki1) in zip(M, K)]  # fmt: skip
+        # reset: move the estimated errors into the nominal state
+        self.q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), self.q_inc))
+        b[0] += x[2]
+        b[1] += x[3]
+        b[2] += x[4]
+        sd = self.sd
+        return _mul(self.q_inc, (sd.w, sd.x, sd.y, sd.z))
+
+
+class VqfFilter:
+    """The ``vqf`` package's 6-D filter, one sample at a time (needs the vqf package)."""
+
+    def __init__(self, q0, acc0, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
+        try:
+            from vqf import VQF
+        except ImportError:
+            raise ImportError("method='vqf' needs the optional package vqf (pip install vqf)") from None
+        self._f = VQF(1.0 / rate_hz)
+        if gyro_bias is not None:
+            self._f.setBiasEstimate(np.asarray(gyro_bias, dtype=float), -1.0)
+
+    def update(self, gyr, acc, still: bool, mean_gyr) -> tuple[float, float, float, float]:
+        self._f.update(np.ascontiguousarray(gyr, dtype=float), np.ascontiguousarray(acc, dtype=float))
+        return tuple(float(v) for v in self._f.getQuat6D())
+
+
+FILTERS = {"kalman": KalmanFilter, "complementary": ComplementaryFilter, "vqf": VqfFilter}
+
+
+def initial_tilt(acc, rate_hz):
+    """Tilt quaternion (4,) from the mean accelerometer of the first 0.1 s: where the filters start."""
+    m = max(1, round(0.1 * rate_hz))
+    return Q.from_tilt(np.mean(np.asarray(acc, dtype=float)[:m], axis=0))
+
+
+def _run(filter_class, gyr, acc, rate_hz, gyro_bias, params):
+    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
+    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
+    f = filter_class(initial_tilt(acc, rate_hz), acc[0], rate_hz, gyro_bias, params)
+    out = np.empty((len(gyr), 4))
+    for k in range(len(gyr)):
+        out[k] = f.update(gyr[k], acc[k], still[k], mean_gyr[k])
+    return out
+
+
 def complementary(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
     """Complementary fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
-    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
-    n, dt = len(gyr), 1.0 / rate_hz
-    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
-    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
-    k_bias = 1.0 - math.exp(-dt / params.rest_bias_tau_s)
-    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
-    q_inc = (1.0, 0.0, 0.0, 0.0)
-    out = np.empty((n, 4))
-    for k in range(n):
-        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
-            bias += k_bias * (mean_gyr[k] - bias)
-        if k > 0:
-            g = gyr[k]
-            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
-        lp = sd.lowpass(acc[k])
-        cx, cy = _inclination_error(q_inc, lp)
-        q_inc = _normalized(_mul(_horizontal_turn(cx, cy), q_inc))
-        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
-    return out
+    return _run(ComplementaryFilter, gyr, acc, rate_hz, gyro_bias, params)
 
 
 def kalman(gyr, acc, rate_hz: float, gyro_bias=None, params: FusionParams = DEFAULT_PARAMS):
     """Error-state Kalman fusion; orientations (N, 4) w, x, y, z, z-up earth frame, zero initial heading."""
-    gyr, acc = np.asarray(gyr, dtype=float), np.asarray(acc, dtype=float)
-    n, dt = len(gyr), 1.0 / rate_hz
-    still, mean_gyr = rest_windows(gyr, acc, rate_hz, params)
-    bias = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
-    prior = params.bias_prior if gyro_bias is None else params.bias_prior_given
-    sd = _Strapdown(_initial_tilt(acc, rate_hz), acc[0], params.tau_acc_s, dt)
-    q_inc = (1.0, 0.0, 0.0, 0.0)
-
-    # the initial tilt comes from the accelerometer itself: a few degrees of uncertainty
-    P = np.diag([0.05**2, 0.05**2, prior**2, prior**2, prior**2])
-    Q_c = (params.gyr_noise * dt) ** 2
-    Q_b = params.bias_walk**2 * dt
-    R_acc = params.acc_noise**2
-    R_rest = params.rest_bias_noise**2 * np.eye(3)
-    eye5 = np.eye(5)
-    H_rest = np.hstack([np.zeros((3, 2)), np.eye(3)])
-    out = np.empty((n, 4))
-    for k in range(n):
-        if k > 0:
-            g = gyr[k]
-            sd.turn(g[0] - bias[0], g[1] - bias[1], g[2] - bias[2])
-            w, qx, qy, qz = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
-            # predict: c <- c + A db with A = -dt [R]_xy, R the body-to-earth rotation
-            A = -dt * np.array(
-                [
-                    [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)],
-                    [2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)],
-                ]
-            )
-            APbb = A @ P[2:, 2:]
-            Pcb = P[:2, 2:] + APbb
-            P[:2, :2] += A @ P[2:, :2] + P[:2, 2:] @ A.T + APbb @ A.T
-            P[0, 0] += Q_c
-            P[1, 1] += Q_c
-            P[:2, 2:] = Pcb
-            P[2:, :2] = Pcb.T
-            P[2, 2] += Q_b
-            P[3, 3] += Q_b
-            P[4, 4] += Q_b
-        x = np.zeros(5)
-        if still[k] and np.linalg.norm(mean_gyr[k] - bias) < params.rest_max_rate:
-            # at rest the gyroscope reads its bias: measurement db = mean rate - bias
-            K = P[:, 2:] @ np.linalg.inv(P[2:, 2:] + R_rest)
-            x = K @ (mean_gyr[k] - bias)
-            P = (eye5 - K @ H_rest) @ P
-        lp = sd.lowpass(acc[k])
-        # measurement of the inclination error, relative to the correction already in x
-        zx, zy = _inclination_error(q_inc, lp)
-        s00, s01, s11 = P[0, 0] + R_acc, P[0, 1], P[1, 1] + R_acc
-        det = s00 * s11 - s01 * s01
-        S_inv = np.array([[s11, -s01], [-s01, s00]]) / det
-        K = P[:, :2] @ S_inv
-        x += K @ np.array([zx - x[0], zy - x[1]])
-        IKH = eye5.copy()
-        IKH[:, :2] -= K
-        P = IKH @ P @ IKH.T + R_acc * (K @ K.T)
-        # reset: move the estimated errors into the nominal state
-        q_inc = _normalized(_mul(_horizontal_turn(x[0], x[1]), q_inc))
-        bias += x[2:]
-        out[k] = _mul(q_inc, (sd.w, sd.x, sd.y, sd.z))
-    return out
+    return _run(KalmanFilter, gyr, acc, rate_hz, gyro_bias, params)
 
 
 def vqf_reference(gyr, acc, rate_hz: float, gyro_bias=None):

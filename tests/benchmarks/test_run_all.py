@@ -239,7 +239,7 @@ def test_committed_results_render_into_the_pages_and_results_md():
     assert report.replace_blocks(top, results) == top
     assert {m.group(2) for m in report.BLOCK.finditer(top)} == {"summary", "pages"}
     table = top.split("<!-- rendered: summary -->")[1].split("<!-- /rendered -->")[0]
-    assert 10 <= len([line for line in table.splitlines() if line.startswith("| [")]) <= 16  # one screen
+    assert 10 <= len([line for line in table.splitlines() if line.startswith("| [")]) <= 17  # one screen
     assert "benchmarks/pages/recipe.md" in (ROOT / "snntd3_jax" / "config.py").read_text()  # the presets' page
 
 

@@ -1,7 +1,6 @@
 """End-to-end: train.py and evaluate.py, checkpoints, resume, divergence, bad checkpoints."""
 
 import csv
-import dataclasses
 import importlib.util
 import json
 import shutil
