@@ -299,10 +299,13 @@ def progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
         train_part = f"return {row['episode_return']:8.1f} reached {row['reached_rate']:.3f} held {row['held_rate']:.3f}"
     else:
         train_part = "no episode ended in this chunk".ljust(46)
+    budget = config.run.time_budget_s
+    clock = f"{row['wall_s']:.0f}s; training {row['train_s']:.0f}s of {budget:g}s" if budget else f"{row['wall_s']:.0f}s"
+    chunks = f"{chunk:>4}" if budget else f"{chunk:>4}/{config.total_chunks}"  # a budget, not the steps, ends it
     return (
-        f"[{chunk:>4}/{config.total_chunks}] {row['env_steps']:>12,} steps "
+        f"[{chunks}] {row['env_steps']:>12,} steps "
         f"{row['env_steps_per_s'] / 1e3:7.1f}k steps/s {row['updates_per_s']:7.0f} upd/s "
-        f"{train_part}{eval_part} ({row['wall_s']:.0f}s)"
+        f"{train_part}{eval_part} ({clock})"
     )
 
 
