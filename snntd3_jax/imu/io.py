@@ -493,8 +493,33 @@ def _table(path: Path, options: CsvOptions, notes: list):
     for c, (role, _) in enumerate(roles):
         if role is not None and role not in index:
             index[role] = c
-    values = np.full((len(data), len(index)), np.nan)
     keys = list(index)
+    values, clock_times = _parse_rows(path, data, data_lines, width, index, header, decimal_comma, notes)
+    if len(values) == 0:
+        raise ImuFormatError(path, "header only, no data rows")
+    cols = {role: values[:, j] for j, role in enumerate(keys)}
+    hints = {"t": "s", "t_how": "date-time stamps"} if clock_times else {}
+    for role, hint in roles:
+        if role and hint:
+            hints.setdefault(role[0] if role != "t" else "t", hint)
+    named_quat = header is not None and options.columns is None and all(
+        r in index for r in ("qw", "qx", "qy", "qz")
+    )
+    out = {"t": cols["t"], "g": np.stack([cols[f"g{a}"] for a in "xyz"], axis=1),
+           "a": np.stack([cols[f"a{a}"] for a in "xyz"], axis=1)}  # fmt: skip
+    if all(f"q{c}" in cols for c in "wxyz"):
+        out["q"] = np.stack([cols[f"q{c}"] for c in "wxyz"], axis=1)
+    elif all(f"q{c}" in cols for c in "1234"):
+        out["q"] = np.stack([cols[f"q{c}"] for c in "1234"], axis=1)  # order decided later
+    return out, hints, named_quat, header
+
+
+def _parse_rows(path, data, data_lines, width, index, header, decimal_comma, notes):
+    """(values as rows by column role in ``index``'s order, whether the time column held clock
+    stamps); a last row cut short is dropped with a note, any other row of the wrong width or
+    with a cell that is not a number is an ImuFormatError naming its line."""
+    keys = list(index)
+    values = np.full((len(data), len(keys)), np.nan)
     clock_times = False
     keep = np.ones(len(data), dtype=bool)
     for r, row in enumerate(data):
@@ -520,24 +545,7 @@ def _table(path: Path, options: CsvOptions, notes: list):
                 shown = cell if len(cell) <= 20 else cell[:17] + "..."
                 name = header[index[role]] if header and index[role] < len(header) else role
                 raise ImuFormatError(path, f"data row {r + 1}, column {name}: {shown!r} is not a number") from None
-    values = values[keep]
-    if len(values) == 0:
-        raise ImuFormatError(path, "header only, no data rows")
-    cols = {role: values[:, j] for j, role in enumerate(keys)}
-    hints = {"t": "s", "t_how": "date-time stamps"} if clock_times else {}
-    for role, hint in roles:
-        if role and hint:
-            hints.setdefault(role[0] if role != "t" else "t", hint)
-    named_quat = header is not None and options.columns is None and all(
-        r in index for r in ("qw", "qx", "qy", "qz")
-    )
-    out = {"t": cols["t"], "g": np.stack([cols[f"g{a}"] for a in "xyz"], axis=1),
-           "a": np.stack([cols[f"a{a}"] for a in "xyz"], axis=1)}  # fmt: skip
-    if all(f"q{c}" in cols for c in "wxyz"):
-        out["q"] = np.stack([cols[f"q{c}"] for c in "wxyz"], axis=1)
-    elif all(f"q{c}" in cols for c in "1234"):
-        out["q"] = np.stack([cols[f"q{c}"] for c in "1234"], axis=1)  # order decided later
-    return out, hints, named_quat, header
+    return values[keep], clock_times
 
 
 def _check_header(path, header, roles):

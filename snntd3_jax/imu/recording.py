@@ -297,30 +297,26 @@ def from_samples(
         rate_hz, t_new = auto_rate, t - t0
     else:
         rate_hz = float(rate_hz if rate_hz is not None else auto_rate)
-        m = int(np.floor((t[-1] - t0) * rate_hz + 1e-9)) + 1
-        t_new = np.arange(m) / rate_hz
-        rel = t - t0
-        gyr = np.stack([np.interp(t_new, rel, gyr[:, i]) for i in range(3)], axis=1)
-        acc = np.stack([np.interp(t_new, rel, acc[:, i]) for i in range(3)], axis=1)
-        if quat is not None:
-            with np.errstate(invalid="ignore", divide="ignore"):  # zero or NaN rows stay NaN (reported above)
-                quat = quat_ops.interpolate(rel, quat, t_new)
-        if movement is not None:
-            nearest = np.clip(np.searchsorted(rel, t_new - 0.5 / rate_hz), 0, len(rel) - 1)
-            movement = movement[nearest]
-    return Recording(
-        t=t_new,
-        gyr=gyr,
-        acc=acc,
-        rate_hz=rate_hz,
-        quat=quat,
-        movement=movement,
-        warnings=tuple(notes),
-        source=str(source),
-        fmt=fmt,
-        t_start_s=t0,
-        layout=layout,
-    )
+        t_new, gyr, acc, quat, movement = _resample(t - t0, gyr, acc, quat, movement, rate_hz)
+    return Recording(t=t_new, gyr=gyr, acc=acc, rate_hz=rate_hz, quat=quat, movement=movement, warnings=tuple(notes),
+                     source=str(source), fmt=fmt, t_start_s=t0, layout=layout)  # fmt: skip
+
+
+def _resample(rel, gyr, acc, quat, movement, rate_hz: float):
+    """(t, gyr, acc, quat, movement) on a uniform clock at ``rate_hz`` from 0, from samples at times
+    ``rel`` (s from the first): linear for gyroscope and accelerometer, normalised lerp for
+    quaternions, the nearest sample for the movement flags."""
+    m = int(np.floor(rel[-1] * rate_hz + 1e-9)) + 1
+    t_new = np.arange(m) / rate_hz
+    gyr = np.stack([np.interp(t_new, rel, gyr[:, i]) for i in range(3)], axis=1)
+    acc = np.stack([np.interp(t_new, rel, acc[:, i]) for i in range(3)], axis=1)
+    if quat is not None:
+        with np.errstate(invalid="ignore", divide="ignore"):  # zero or NaN rows stay NaN (reported by the caller)
+            quat = quat_ops.interpolate(rel, quat, t_new)
+    if movement is not None:
+        nearest = np.clip(np.searchsorted(rel, t_new - 0.5 / rate_hz), 0, len(rel) - 1)
+        movement = movement[nearest]
+    return t_new, gyr, acc, quat, movement
 
 
 def _cumulative_integral(t, x):
