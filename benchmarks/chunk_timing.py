@@ -57,11 +57,10 @@ class ChunkTimer(Hook):
 def time_chunks(programs: Programs, state, config: TrainConfig, hp, timer: ChunkTimer) -> Run:
     """Runs ``programs``' chunks from ``state`` until ``timer`` has its chunks; returns the driver's finished run.
 
-    The config's length and time budget are lifted (host settings: the programs stay as compiled), so that
-    only the timer ends the run.
+    The config's length and time budget are lifted (``TrainConfig.without_end``: host settings, the
+    programs stay as compiled), so that only the timer ends the run.
     """
-    endless = config.replace(total_steps=10**15, time_budget_s=0.0)
-    return run(programs, state, [timer], endless, hp=hp)
+    return run(programs, state, [timer], config.without_end(), hp=hp)
 
 
 __all__ = ["ChunkTimer", "time_chunks"]

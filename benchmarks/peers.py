@@ -208,7 +208,7 @@ def run_ours(actor: str, scorer: Scorer, overrides: dict, smoke: bool) -> dict[s
     sizes = dict(OURS_SMOKE, episode_length=scorer.episode_length) if smoke else {}
     # the scoring sets the targets and the stop: a recipe's sizes apply, its eval and stop settings do not
     config = TrainConfig.of(**{**sizes, **overrides, "actor": actor, "eval_episodes": scorer.episodes,
-                               "total_steps": 10**12, "time_budget_s": 0.0, "stop_success": 0.0})
+                               "stop_success": 0.0}).without_end()
     hp, key = config.hyperparams(), jax.random.PRNGKey(config.run.seed)
     programs = compile_programs(make_train(config), OneDevice(), key=key, hp=hp, echo=lambda _: None)
     run(programs, programs.init(key, hp), [Scoring(scorer)], config, hp=hp)

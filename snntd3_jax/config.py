@@ -457,6 +457,12 @@ class TrainConfig:
     def total_chunks(self) -> int:
         return -(-self.total_iters // self.program.iters_per_chunk)
 
+    def without_end(self) -> "TrainConfig":
+        """This config with no time budget and the longest run its int32 step counters allow, for
+        a caller whose own hook ends the run (a timer, a scorer); the programs are unchanged."""
+        per_chunk = self.program.iters_per_chunk * self.env.num_envs
+        return self.replace(total_steps=INT32_MAX // per_chunk * per_chunk, time_budget_s=0.0)
+
     def hyperparams(self) -> "HyperParams":
         """The traced hyperparameters, the programs' argument."""
         return self.hyper.traced()

@@ -7,11 +7,20 @@ when a change of behaviour is meant, and say so in the commit:
 
     XLA_FLAGS="--xla_cpu_multi_thread_eigen=true --xla_backend_optimization_level=0" \
         python tests/data/make_reference_run.py
+
+The bits of a float training run depend on the CPU as well as on the code: XLA compiles for the
+host's vector units and cache sizes, and two CPUs of the same instruction set can order a sum
+differently (on two 2-core development machines the same code gave parameters 1.4e-6 apart
+after 4 chunks). So the file also stores ``meta/machine``, the CPU and JAX it was written with;
+the test demands the same bits on such a machine and, elsewhere, the same integers, keys and
+flags exactly and every float within 1e-5.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
+import platform
 import sys
 import tempfile
 from pathlib import Path
@@ -27,6 +36,22 @@ METRIC_COLUMNS = ("chunk", "env_steps", "critic_loss", "actor_loss", "q_mean", "
 TINY = dict(num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=2, buffer_size=256,
             warmup_steps=16, iters_per_chunk=4, total_steps=16 + 4 * 4 * 3, eval_every=2, eval_episodes=4,
             checkpoint_every=1, episode_length=20)
+
+
+def machine() -> str:
+    """What a float run's bits depend on besides the code: the CPU (model, flags, cache) and JAX."""
+    import jaxlib
+
+    cpu = {}
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            cpu.setdefault(key.strip(), value.strip())
+    except OSError:
+        pass
+    flags = hashlib.sha256(cpu.get("flags", cpu.get("Features", "")).encode()).hexdigest()[:12]
+    return (f"{platform.machine()} {cpu.get('model name', platform.processor())} cache {cpu.get('cache size', '?')} "
+            f"flags {flags}; jax {jax.__version__} jaxlib {jaxlib.__version__}")
 
 
 def metrics_of(run_dir: Path) -> dict[str, np.ndarray]:
@@ -57,7 +82,7 @@ def main() -> None:
         checkpoints = RunCheckpoints(run_dir, read_only=True)
         state, _ = checkpoints.restore(template)
         checkpoints.close()
-        arrays = {**state_of(state), **metrics_of(run_dir)}
+        arrays = {**state_of(state), **metrics_of(run_dir), "meta/machine": np.array(machine())}
     np.savez_compressed(HERE / "reference_run.npz", **arrays)
     print(f"wrote {len(arrays)} arrays to {HERE / 'reference_run.npz'}", file=sys.stderr)
 

@@ -103,7 +103,7 @@ def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch
 
     from snntd3_jax.training import runtime
 
-    code = ("import os, jax; from snntd3_jax import runtime; runtime.configure(triton_gemm=False, compilation_cache=False); "
+    code = ("import os, jax; from snntd3_jax.training import runtime; runtime.configure(triton_gemm=False, compilation_cache=False); "
             "jax.devices(); print(os.environ['XLA_FLAGS'])")
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
