@@ -44,7 +44,7 @@ from envs import task
 from snntd3_jax.imu.channels import STREAM_DEFAULTS, layout_from_channels
 from snntd3_jax.imu.holds import HoldCounter
 from snntd3_jax.imu.io import CsvOptions, choose_units
-from snntd3_jax.imu.lsl import StreamNotFound, StreamQuery, configure, find_stream, read_channels, resolve
+from snntd3_jax.imu.lsl import StreamNotFound, StreamQuery, StreamWatch, configure, find_stream, read_channels
 from snntd3_jax.imu.mapping import DEFAULT_RADIUS
 from snntd3_jax.imu.online import OnlineTargets, StreamStop, UniformClock
 from snntd3_jax.imu.pipeline import ImuTargets
@@ -214,9 +214,12 @@ class LiveFollower:
         self.say(f"stream lost at t={t:.2f} s (its outlet closed); waiting up to {self.config.timeout_s:g} s for it to come back")
         query = StreamQuery("source_id", self.info["source_id"]) if self.info.get("source_id") else self.config.query
         lost, deadline = time.monotonic(), time.monotonic() + self.config.timeout_s
-        while stop.reason is None and time.monotonic() < deadline:
-            found = resolve(query, min(0.5, deadline - time.monotonic()), skip_uids=(self._uid,))
-            if found:
+        with StreamWatch(query) as watch:  # one resolver for the whole wait: discovery takes its time
+            while stop.reason is None and time.monotonic() < deadline:
+                found = watch.seen(skip_uids=(self._uid,))
+                if not found:
+                    time.sleep(0.05)
+                    continue
                 if found[0].channel_count() != self.info["channels"]:
                     raise StreamStop(str(self.config.query), f"came back with {found[0].channel_count()} channels instead of {self.info['channels']}")
                 try:

@@ -98,24 +98,43 @@ def parse_source(text: str) -> StreamQuery | None:
     return StreamQuery(prop, value)
 
 
+class StreamWatch:
+    """A continuous resolver for ``query``, kept open while one waits for a stream: liblsl's
+    discovery answers a resolver only after its first rounds of queries, which take longer on a
+    busy host, so a waiter polls one watch instead of opening resolver after resolver. Close it
+    (or use it as a context manager) when done."""
+
+    def __init__(self, query: StreamQuery):
+        self._resolver = require_pylsl().ContinuousResolver(query.prop, query.value)
+
+    def seen(self, skip_uids: tuple[str, ...] = ()) -> list:
+        """The StreamInfos seen so far, less those whose uid is in ``skip_uids``."""
+        return [info for info in self._resolver.results() if info.uid() not in skip_uids]
+
+    def close(self) -> None:
+        self._resolver = None
+
+    def __enter__(self) -> "StreamWatch":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def resolve(query: StreamQuery, timeout_s: float, *, skip_uids: tuple[str, ...] = (), poll_s: float = 0.05) -> list:
     """The StreamInfos matching ``query`` seen within ``timeout_s`` s (as soon as one is), less those
     whose uid is in ``skip_uids`` (an outlet that closed, still announced for a while).
 
-    A continuous resolver polled against our own deadline: ``pylsl.resolve_byprop`` that finds
-    nothing overruns its timeout by seconds when discovery is limited to this machine.
+    A StreamWatch polled against our own deadline: ``pylsl.resolve_byprop`` that finds nothing
+    overruns its timeout by seconds when discovery is limited to this machine.
     """
-    pylsl = require_pylsl()
-    resolver = pylsl.ContinuousResolver(query.prop, query.value)
     deadline = time.monotonic() + max(timeout_s, 0.0)
-    try:
+    with StreamWatch(query) as watch:
         while True:
-            found = [info for info in resolver.results() if info.uid() not in skip_uids]
+            found = watch.seen(skip_uids)
             if found or time.monotonic() >= deadline:
                 return found
             time.sleep(min(poll_s, max(deadline - time.monotonic(), 0.0)))
-    finally:
-        del resolver
 
 
 def find_stream(query: StreamQuery, timeout_s: float):

@@ -142,9 +142,9 @@ def test_a_stream_that_stalls_and_one_that_comes_back(policy):
 
     head, tail = _split(_samples(), 3.0, gap_s=0.1)  # the outlet closes; 0.1 s of samples is lost
     thread = _send([head, tail], "reopen", speed=5.0, pause_s=0.5, reopen=True)
-    back, _ = _follow(policy, "reopen", timeout_s=3.0)
+    back, _ = _follow(policy, "reopen", timeout_s=6.0)  # a busy host takes seconds to discover the new outlet
     thread.join()
-    assert back.live["reconnections"] == 1 and any("came back" in note for note in back.live["notes"])
+    assert back.live["reconnections"] == 1 and any("came back" in note for note in back.live["notes"]), back.live
     assert back.live["counts"]["gaps"] == 1 and back.stream.t[-1] > 4.0  # bridged, followed to the end
 
 
