@@ -12,6 +12,7 @@ docs/files.md describes both.
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 import json
 import logging
@@ -50,6 +51,39 @@ def _unflatten(template, flat: dict[str, Any]):
     return jax.tree_util.tree_unflatten(treedef, leaves)
 
 
+class _StepReadLeniently(ocp.step.Metadata):
+    """A step as orbax lists it, whose orbax metadata (``_CHECKPOINT_METADATA``, read for its
+    commit time when the checkpoints are opened) reads as absent when it is damaged: orbax then
+    dates the step by its folder, the other steps open, and the step's checksums refuse it."""
+
+    @functools.cached_property
+    def _checkpoint_metadata(self):
+        try:
+            return ocp.step.Metadata._checkpoint_metadata.func(self)
+        except Exception:  # noqa: BLE001 - orbax raises many types for a damaged file
+            return None
+
+
+class _LenientSteps:
+    """orbax's standard step names, each step listed as a ``_StepReadLeniently``."""
+
+    def __init__(self):
+        self._names = ocp.step.standard_name_format()
+
+    def build_name(self, step: int) -> str:
+        return self._names.build_name(step)
+
+    def find_all(self, base_path):
+        return (_StepReadLeniently(step=m.step, path=m.path) for m in self._names.find_all(base_path))
+
+    def find_step(self, base_path, step: int):
+        found = self._names.find_step(base_path, step)
+        return _StepReadLeniently(step=found.step, path=found.path)
+
+    def __getattr__(self, name):  # any other part of orbax's NameFormat protocol
+        return getattr(self._names, name)
+
+
 class RunCheckpoints:
     """The checkpoints of one run directory, each step checked against its checksums when read."""
 
@@ -68,6 +102,7 @@ class RunCheckpoints:
             max_to_keep=self.max_to_keep, create=not read_only, read_only=read_only,
             save_interval_steps=0 if read_only else 1,
             cleanup_tmp_directories=not read_only,  # what a killed writer left half-written
+            step_name_format=_LenientSteps(),  # one step's damaged orbax metadata must not stop the others
         )
         absl_logger = logging.getLogger("absl")
         level = absl_logger.level
