@@ -114,3 +114,24 @@ class DiskFull:
 
     def __exit__(self, *exc):
         self._builtins.open = self._real_open
+
+
+def fake_programs(seconds_per_chunk, env_steps_per_chunk=100):
+    """Programs whose chunk sleeps its given seconds and counts env steps: the run driver's view, no compile."""
+    import time
+    import types
+
+    import numpy as np
+
+    from snntd3_jax.training.trainer import ChunkMetrics
+
+    calls = []
+
+    def chunk(state, hp):
+        time.sleep(seconds_per_chunk[min(len(calls), len(seconds_per_chunk) - 1)])
+        calls.append(state)
+        zero = np.float32(0.0)
+        return state + 1, ChunkMetrics(zero, zero, zero, np.int32(0), zero, zero, zero, zero,
+                                       np.int64((state + 1) * env_steps_per_chunk), np.bool_(True))
+
+    return types.SimpleNamespace(chunk=chunk), calls

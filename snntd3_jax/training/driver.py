@@ -100,6 +100,10 @@ def run(programs: Programs, state, hooks: Sequence[Hook], config: TrainConfig, *
         with _stop_on_signals(run_):
             for hook in hooks:
                 hook.start(run_)
+            budget = config.run.time_budget_s
+            if budget and run_.meta["train_s"] >= budget:  # a resumed run whose budget is spent trains no more
+                run_.request_stop(f"time budget of {budget:g}s of training already spent "
+                                  f"({run_.meta['train_s']:.0f}s)")
             chunks_here = 0
             while run_.chunk < config.total_chunks and run_.stop_reason is None:
                 if max_chunks is not None and chunks_here >= max_chunks:
@@ -125,7 +129,7 @@ def _one_chunk(run_: Run) -> ChunkReport:
     run_.meta["train_s"] += seconds
     budget = config.run.time_budget_s
     if budget and run_.meta["train_s"] >= budget:
-        run_.request_stop(f"time budget of {budget:.0f}s of training reached")
+        run_.request_stop(f"time budget of {budget:g}s of training reached")
     final = run_.chunk >= config.total_chunks or run_.stop_reason is not None
     return ChunkReport(run_.chunk, metrics, seconds, final, _row(run_, metrics, seconds))
 

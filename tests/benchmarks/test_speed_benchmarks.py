@@ -88,39 +88,18 @@ def test_a_scan_takes_a_candidates_config_and_the_options_given_beside_it():
         scan_scaling.base_config(argparse.Namespace(**{**options, "candidate": "no_such_recipe"}))
 
 
-def _fake_programs(seconds_per_chunk, env_steps_per_chunk=100):
-    """Programs whose chunk sleeps its given seconds and counts env steps: the run driver's view, no compile."""
-    import time
-    import types
-
-    import numpy as np
-
-    from snntd3_jax.training.trainer import ChunkMetrics
-
-    calls = []
-
-    def chunk(state, hp):
-        time.sleep(seconds_per_chunk[min(len(calls), len(seconds_per_chunk) - 1)])
-        calls.append(state)
-        zero = np.float32(0.0)
-        return state + 1, ChunkMetrics(zero, zero, zero, np.int32(0), zero, zero, zero, zero,
-                                       np.int64((state + 1) * env_steps_per_chunk), np.bool_(True))
-
-    return types.SimpleNamespace(chunk=chunk), calls
-
-
 def test_the_chunk_timer_leaves_the_warm_up_and_the_untimed_chunks_out():
     from benchmarks.chunk_timing import ChunkTimer, time_chunks
-    from tests.helpers import tiny_config
+    from tests.helpers import fake_programs, tiny_config
 
     # 100 env steps a chunk, warm-up 250: chunks 1-3 start at 0, 100, 200 steps, chunk 4 at 300
     slow, fast = 0.05, 0.0
-    programs, calls = _fake_programs([slow, slow, slow, slow, fast])
+    programs, calls = fake_programs([slow, slow, slow, slow, fast])
     timer = ChunkTimer(repeats=3, untimed=1, after_steps=250)
     finished = time_chunks(programs, 0, tiny_config(total_steps=16), None, timer)
     assert len(calls) == 3 + 1 + 3 and finished.stop_reason == "timed 3 chunks"  # not the config's 16 steps
     assert len(timer.times) == 3 and max(timer.times) < slow / 2 and timer.finite
-    programs, calls = _fake_programs([slow, fast])
+    programs, calls = fake_programs([slow, fast])
     timer = ChunkTimer(repeats=2, untimed=1)  # no warm-up to leave: one untimed chunk, then two timed
     time_chunks(programs, 0, tiny_config(), None, timer)
     assert len(calls) == 3 and len(timer.times) == 2 and max(timer.times) < slow / 2
