@@ -12,7 +12,6 @@ docs/files.md describes both.
 from __future__ import annotations
 
 import contextlib
-import functools
 import itertools
 import json
 import logging
@@ -56,10 +55,18 @@ class _StepReadLeniently(ocp.step.Metadata):
     commit time when the checkpoints are opened) reads as absent when it is damaged: orbax then
     dates the step by its folder, the other steps open, and the step's checksums refuse it."""
 
-    @functools.cached_property
-    def _checkpoint_metadata(self):
+    @property
+    def init_timestamp_nsecs(self) -> int | None:
+        return self._read_leniently(lambda: super(_StepReadLeniently, self).init_timestamp_nsecs)
+
+    @property
+    def commit_timestamp_nsecs(self) -> int | None:
+        return self._read_leniently(lambda: super(_StepReadLeniently, self).commit_timestamp_nsecs)
+
+    @staticmethod
+    def _read_leniently(read):
         try:
-            return ocp.step.Metadata._checkpoint_metadata.func(self)
+            return read()
         except Exception:  # noqa: BLE001 - orbax raises many types for a damaged file
             return None
 
