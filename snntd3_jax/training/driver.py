@@ -100,10 +100,7 @@ def run(programs: Programs, state, hooks: Sequence[Hook], config: TrainConfig, *
         with _stop_on_signals(run_):
             for hook in hooks:
                 hook.start(run_)
-            budget = config.run.time_budget_s
-            if budget and run_.meta["train_s"] >= budget:  # a resumed run whose budget is spent trains no more
-                run_.request_stop(f"time budget of {budget:g}s of training already spent "
-                                  f"({run_.meta['train_s']:.0f}s)")
+            _check_budget(run_, "already spent")  # a resumed run whose budget is spent trains no more
             chunks_here = 0
             while run_.chunk < config.total_chunks and run_.stop_reason is None:
                 if max_chunks is not None and chunks_here >= max_chunks:
@@ -127,11 +124,16 @@ def _one_chunk(run_: Run) -> ChunkReport:
     seconds = time.perf_counter() - start
     run_.meta["chunk"] += 1
     run_.meta["train_s"] += seconds
-    budget = config.run.time_budget_s
-    if budget and run_.meta["train_s"] >= budget:
-        run_.request_stop(f"time budget of {budget:g}s of training reached")
+    _check_budget(run_, "reached")
     final = run_.chunk >= config.total_chunks or run_.stop_reason is not None
     return ChunkReport(run_.chunk, metrics, seconds, final, _row(run_, metrics, seconds))
+
+
+def _check_budget(run_: Run, how: str) -> None:
+    """Asks the run to stop once its training seconds (resumed ones included) reach its time budget."""
+    budget = run_.config.run.time_budget_s
+    if budget and run_.meta["train_s"] >= budget:
+        run_.request_stop(f"time budget of {budget:g}s of training {how}")
 
 
 def _row(run_: Run, metrics: ChunkMetrics, seconds: float) -> dict[str, Any]:

@@ -17,7 +17,7 @@ def test_a_resumed_run_whose_budget_is_spent_trains_no_more_chunks():
     config = tiny_config(total_steps=10_000, time_budget_s=0.12)
     finished = run(programs, 0, [], config, meta={"chunk": 3, "train_s": 0.15}, echo=lambda line: None)
     assert calls == [] and finished.chunk == 3
-    assert finished.stop_reason.startswith("time budget of 0.12s of training already spent")
+    assert finished.stop_reason == "time budget of 0.12s of training already spent"
     more = config.replace(time_budget_s=0.2)  # resumed with a larger budget: trains until it is spent
     finished = run(programs, 0, [], more, meta={"chunk": 3, "train_s": 0.15}, echo=lambda line: None)
     assert len(calls) == 1 and finished.chunk == 4 and finished.meta["train_s"] >= 0.2
