@@ -4,9 +4,7 @@
 The command line lives in ``snntd3_jax.cli.train``.
 """
 
-import sys
-
-from snntd3_jax.cli.train import main
+from snntd3_jax.cli.train import exit_process, main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    exit_process(main())

@@ -87,7 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     add("--render-only", action="store_true", help="run nothing; render what --out holds")
     add("--update-results", action="store_true",
         help="copy the new files into benchmarks/results/ and re-render benchmarks/pages/ and benchmarks/RESULTS.md")
-    add("--num-envs", type=int, default=256)
+    add("--num-envs", type=int, default=1024,
+        help="success stage: train.py's --num-envs (default 1,024, the defaults'; other counts scale the recipe)")
     add("--seeds", type=int, nargs="+", default=[1, 2, 3], help="fresh seeds (0 was the tuning seed)")
     add("--budget-s", type=float, default=600, help="training seconds per run of the success stage")
     add("--train-args", nargs=argparse.REMAINDER, default=[], help="extra train.py options (last)")

@@ -31,7 +31,7 @@ import jax.numpy as jnp
 from benchmarks._tables import fixed, markdown_table, show_and_save, si3
 from benchmarks.chunk_timing import ChunkTimer, time_chunks
 from snntd3_jax.cli import train as train_cli
-from snntd3_jax.config import TrainConfig
+from snntd3_jax.config import PRESETS, TrainConfig
 from snntd3_jax.training import runtime
 from snntd3_jax.training.programs import Programs, SweepMembers, compile_programs
 from snntd3_jax.training.sweep import stack_hyperparams
@@ -77,7 +77,9 @@ def candidate_config(name: str) -> TrainConfig:
 
 def base_config(args: argparse.Namespace) -> TrainConfig:
     """The members' shared config: a candidate's (or the defaults), with the options given here on top."""
-    base = candidate_config(args.candidate) if args.candidate else TrainConfig.of(num_envs=256, iters_per_chunk=50)
+    # without a candidate: the design's recipe at 256 envs (the defaults until 2026-12), the scans' reference
+    base = candidate_config(args.candidate) if args.candidate else TrainConfig.of(**{**PRESETS["design"],
+                                                                                      "iters_per_chunk": 50})
     given = {k: getattr(args, k) for k in ("num_envs", "iters_per_chunk", "actor", "warmup_steps", "network_precision")
              if getattr(args, k) is not None}
     return base.replace(**given)

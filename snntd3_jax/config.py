@@ -28,13 +28,13 @@ a ``config.json`` of the earlier flat format) names one field: ``TrainConfig.fro
 
 TD3 defaults follow Fujimoto et al. (2018) and the spiking TD3 of Akl et al. (2023) that the
 paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, policy delay
-2, tau 0.005, discount 0.99, exploration noise 0.1). Changes for many parallel envs: a larger
-batch (1024 instead of 256), since each iteration brings ``num_envs`` new transitions, and 8
-gradient updates per iteration of 256 envs (each transition is then sampled about 32 times).
-Options from the recipe of massively parallel TD3, FastTD3 (Seo et al., arXiv 2505.22642,
-2025): many parallel envs, large batches, few updates per iteration, n-step returns, per-env
-exploration stds from [0.001, 0.4], a wider critic, observation normalisation and a
-distributional critic; their defaults keep this project's earlier behaviour bit for bit
+2, tau 0.005, discount 0.99). The rest is the recipe of massively parallel TD3, FastTD3 (Seo
+et al., arXiv 2505.22642, 2025), measured on this task: 1,024 envs, batches of 4,096, 4 updates
+per iteration (each transition sampled about 16 times), 3-step returns, per-env exploration
+stds from [0.001, 0.4], TF32 networks and cuBLAS GEMMs, stopping at a confirmed 0.96. Its other
+options (a wider critic, observation normalisation, a distributional critic) are off by
+default, so that they keep the earlier behaviour bit for bit; the defaults before 2026-12 are
+the preset ``design``
 (docs/learner.md says what each does). ``PRESETS`` holds the recipes a user can name.
 """
 
@@ -143,8 +143,9 @@ class EnvConfig(Section):
     POSITIVE = ("num_envs", "episode_length")
     ABOVE_ZERO = ("success_radius",)
 
-    num_envs: int = 256
-    """Parallel MJX environments."""
+    num_envs: int = 1024
+    """Parallel MJX environments (``train.py --num-envs N`` alone scales the updates per iteration,
+    the batch and the chunk with it: ``scaled_to_envs``)."""
     episode_length: int = 500
     """Steps per episode before truncation."""
     success_radius: float = 0.005
@@ -220,19 +221,19 @@ class TD3Config(Section):
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
-    updates_per_iter: int = 8
+    updates_per_iter: int = 4
     """Critic gradient updates K per iteration (one env step in every env)."""
-    batch_size: int = 1024
+    batch_size: int = 4096
     """Transitions per gradient update."""
     buffer_size: int = 1_000_000
     """Replay buffer capacity (rounded up to a multiple of num_envs), on the device."""
     warmup_steps: int = 25_600
     """Env steps of uniformly random actions before learning starts."""
-    n_step: int = 1
+    n_step: int = 3
     """Steps of the n-step return (1: one-step TD3); the sum stops at an episode's end."""
-    exploration_noise_min: float = 0.0
+    exploration_noise_min: float = 0.001
     """Lower end of the per-env exploration stds (used when exploration_noise_max > 0)."""
-    exploration_noise_max: float = 0.0
+    exploration_noise_max: float = 0.4
     """> 0: each env draws its noise std from [min, max], redrawn when its episode ends (0: one std)."""
 
     @property
@@ -303,18 +304,18 @@ class ProgramConfig(Section):
                "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES}
     POSITIVE = ("iters_per_chunk", "eval_episodes")
 
-    iters_per_chunk: int = 250
+    iters_per_chunk: int = 100
     """Iterations per compiled chunk, between host-side logging."""
     eval_episodes: int = 1000
     """Fresh random targets per evaluation."""
     matmul_precision: str = "highest"
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
-    network_precision: str = "highest"
+    network_precision: str = "default"
     """Precision of the actor's and critics' matmuls alone (the physics keeps matmul_precision):
     'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores."""
-    triton_gemm: bool = True
-    """XLA's Triton GEMM kernels on a GPU (its default); false leaves the matmuls to cuBLAS, which
-    XLA does not autotune per fusion, so a cold compile takes a fraction of the time. A
+    triton_gemm: bool = False
+    """XLA's Triton GEMM kernels on a GPU (XLA's own default); false (ours) leaves the matmuls to
+    cuBLAS, which XLA does not autotune per fusion, so a cold compile takes a fraction of the time. A
     process-wide XLA flag, set before JAX starts its backend (train.py does that)."""
     delay_loop: str = "unroll"
     """The policy_delay critic updates of one actor-update block: 'unroll' (a traced copy each) or 'scan'."""
@@ -341,9 +342,9 @@ class RunConfig(Section):
     """Stop after this many seconds of training, compile and evaluation excluded (0: no limit)."""
     eval_every: int = 4
     """Chunks between deterministic evaluations (0: only at the end)."""
-    stop_success: float = 0.0
+    stop_success: float = 0.96
     """Stop once an evaluation reaches this reached and held rate (0: never)."""
-    stop_confirm: bool = False
+    stop_confirm: bool = True
     """Before stopping (and before counting a first success), evaluate again on as many fresh
     targets; both evaluations must reach the rate, so that one lucky draw does not end a run."""
     checkpoint_every: int = 0
@@ -505,20 +506,51 @@ FIELD_SECTIONS: dict[str, str] = {f.name: s for s, c in SECTIONS.items() for f i
 
 # The recipes a user can name (train.py --preset NAME); options given beside one win.
 PRESETS: dict[str, dict[str, Any]] = {
-    # FastTD3's shape (many envs, large batches, few updates per env step, 3-step returns, per-env
-    # exploration stds) with TF32 networks and cuBLAS GEMMs, stopping at a confirmed 0.96:
-    # benchmarks/pages/recipe.md has its runs
-    "fast": dict(num_envs=1024, batch_size=4096, updates_per_iter=4, iters_per_chunk=100, n_step=3,
-                 exploration_noise_min=0.001, exploration_noise_max=0.4, network_precision="default",
+    # The defaults: FastTD3's shape (1,024 envs, batches of 4,096, 4 updates per iteration, so 16
+    # replays of each transition, 3-step returns, per-env exploration stds) with TF32 networks and
+    # cuBLAS GEMMs, stopping at a confirmed 0.96 (docs/learner.md; benchmarks/pages/recipe.md has its
+    # runs); its batch, updates and chunk follow --num-envs (scaled_to_envs)
+    "fast": dict(n_step=3, exploration_noise_min=0.001, exploration_noise_max=0.4, network_precision="default",
                  triton_gemm=False, stop_success=0.96, stop_confirm=True),
+    # The design's recipe, the defaults until 2026-12: 256 envs, batches of 1,024, 8 updates per
+    # iteration (32 replays of each transition), one-step returns, one exploration std of 0.1,
+    # float32 networks, XLA's Triton GEMMs, training to total_steps
+    "design": dict(num_envs=256, batch_size=1024, updates_per_iter=8, iters_per_chunk=250, n_step=1,
+                   exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest",
+                   triton_gemm=True, stop_success=0.0, stop_confirm=False),
     # For a laptop's CPU, where gradient updates cost most: smaller networks (128 neurons, T = 3),
     # 1,024 envs and 2 updates of 512 transitions per env step of all of them, 3-step returns,
     # per-env exploration stds; few, small evaluations; stops after 330 s of training, so that
     # the README's quick start ends within 10 minutes on 2 cores (docs/quickstart.md)
     "cpu": dict(num_envs=1024, hidden=128, timesteps=3, batch_size=512, updates_per_iter=2, n_step=3,
                 exploration_noise_min=0.001, exploration_noise_max=0.4, iters_per_chunk=50, eval_every=20,
-                eval_episodes=200, checkpoint_every_s=120.0, time_budget_s=330.0, total_steps=1_000_000_000),
+                eval_episodes=200, checkpoint_every_s=120.0, time_budget_s=330.0, total_steps=1_000_000_000,
+                network_precision="highest", stop_success=0.0, stop_confirm=False),
 }
+
+# What the defaults keep when ``num_envs`` changes (``scaled_to_envs``)
+REPLAYS_PER_TRANSITION = 16  # updates_per_iter * batch_size / num_envs
+ENV_STEPS_PER_CHUNK = 102_400  # iters_per_chunk * num_envs: evaluations as far apart in env steps
+MAX_BATCH = 4096
+
+
+def scaled_to_envs(fields: dict[str, Any]) -> dict[str, Any]:
+    """``fields`` (flat names) with the defaults' updates_per_iter, batch_size and iters_per_chunk
+    scaled to its ``num_envs``, for those of the three it does not set: each transition is still
+    replayed about 16 times and evaluations stay ~0.1M env steps apart. Batches of 8 per env up to
+    4,096, then more updates, an even number (the actor's policy delay of 2): 256 envs give 2
+    updates of 2,048 and chunks of 400 iterations; 4,096 envs give 16 updates of 4,096 and chunks
+    of 25; 1,024 gives the defaults' own values. Without ``num_envs``, ``fields`` unchanged.
+    ``train.py`` applies it to a ``--num-envs`` given there; ``TrainConfig.of`` takes fields as they are."""
+    num_envs = fields.get("num_envs")
+    if num_envs is None or isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        return dict(fields)  # nothing to scale; the config's checks name a bad value
+    batch = fields.get("batch_size", min(MAX_BATCH, 8 * num_envs))  # a batch given is kept, the updates follow it
+    per_iter = REPLAYS_PER_TRANSITION * num_envs / batch if isinstance(batch, int) and batch > 0 else 2
+    updates = max(2, 2 * round(per_iter / 2))
+    scaled = {"batch_size": batch, "updates_per_iter": updates,
+              "iters_per_chunk": max(1, round(ENV_STEPS_PER_CHUNK / num_envs))}
+    return {**{k: v for k, v in scaled.items() if k not in fields}, **fields}
 
 
 @struct.dataclass

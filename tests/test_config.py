@@ -69,6 +69,34 @@ def test_the_fast_preset_is_the_recipe_and_options_beside_it_win():
     assert config_from_args(build_parser().parse_args([])) == TrainConfig()
 
 
+@pytest.mark.parametrize("num_envs", [4, 256, 512, 1024, 2048, 4096])
+def test_num_envs_alone_keeps_the_recipes_replay_ratio_and_chunk(num_envs):
+    from snntd3_jax.cli.train import build_parser, config_from_args
+
+    config = config_from_args(build_parser().parse_args(["--num-envs", str(num_envs)]))
+    td3, chunk = config.td3, config.program.iters_per_chunk
+    assert td3.updates_per_iter * td3.batch_size == 16 * num_envs and td3.batch_size <= 4096
+    assert td3.updates_per_iter % td3.policy_delay == 0 and chunk * num_envs == pytest.approx(102_400, rel=0.01)
+    assert (td3.n_step, config.program.network_precision, config.run.stop_success) == (3, "default", 0.96)
+
+
+def test_what_the_command_line_or_a_preset_sets_is_not_scaled():
+    from snntd3_jax.cli.train import build_parser, config_from_args
+
+    def config(*argv):
+        return config_from_args(build_parser().parse_args(list(argv)))
+
+    assert (config("--num-envs", "256").td3.batch_size, config("--num-envs", "256").td3.updates_per_iter) == (2048, 2)
+    given = config("--num-envs", "256", "--batch-size", "1024")  # the updates follow the batch given
+    assert (given.td3.batch_size, given.td3.updates_per_iter, given.program.iters_per_chunk) == (1024, 4, 400)
+    assert config("--num-envs", "256", "--iters-per-chunk", "7").program.iters_per_chunk == 7
+    design = config("--preset", "design", "--num-envs", "1024")  # a preset's own recipe stays as it is
+    assert (design.td3.batch_size, design.td3.updates_per_iter, design.program.iters_per_chunk) == (1024, 8, 250)
+    assert config("--preset", "fast", "--num-envs", "256").td3.batch_size == 2048  # fast is the defaults: it scales
+    assert TrainConfig.of(num_envs=256).td3.batch_size == 4096  # the Python API takes fields as given
+    assert config() == TrainConfig() == TrainConfig.of(**PRESETS["fast"])
+
+
 def test_help_groups_the_options_by_section():
     from snntd3_jax.cli.train import SECTION_TITLES, build_parser
 

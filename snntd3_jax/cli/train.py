@@ -13,11 +13,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from snntd3_jax.cli.parsing import OneLineParser, in_range, parse_bool, parse_number
-from snntd3_jax.config import INT32_MAX, PRESETS, SECTIONS, TRACED, TrainConfig
+from snntd3_jax.config import INT32_MAX, PRESETS, SECTIONS, TRACED, TrainConfig, scaled_to_envs
 
 # the sections as --help shows them, each with what its role means for a user
 SECTION_TITLES = {
@@ -84,9 +86,12 @@ def _describe(values: dict) -> str:
 
 
 def option_overrides(args: argparse.Namespace) -> dict:
-    """The config fields that the parsed options set: a preset's, then those given on the command line."""
+    """The config fields that the parsed options set: a preset's, then those given on the command line.
+    A ``--num-envs`` given there scales the batch, the updates per iteration and the chunk that
+    neither sets (``scaled_to_envs``), so that ``--num-envs 256`` keeps the recipe's replay ratio."""
     given = {name: getattr(args, name) for name in TrainConfig().flat() if getattr(args, name, None) is not None}
-    return {**PRESETS.get(getattr(args, "preset", None), {}), **given}
+    fields = {**PRESETS.get(getattr(args, "preset", None), {}), **given}
+    return scaled_to_envs(fields) if "num_envs" in given else fields
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
@@ -141,6 +146,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.sweep is not None:
         return _sweep(config, args)
     return _train(config, args)
+
+
+def exit_process(code: int | None) -> NoReturn:
+    """Ends ``train.py``'s process with ``code`` once ``main`` has returned: the streams flushed,
+    then ``os._exit``, which skips the interpreter's teardown of JAX's backend, its compiled
+    programs and the thread pools (about 0.9 s after a tiny run on 2 CPU cores; a GPU's context
+    too). The run's files are all closed by then. A process of a multi-host run exits the usual
+    way, so that JAX's distributed client shuts down."""
+    import jax
+
+    if jax.distributed.is_initialized():
+        sys.exit(code)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code or 0)
 
 
 def size_problem(config: TrainConfig, args: argparse.Namespace) -> str | None:

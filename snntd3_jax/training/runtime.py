@@ -29,14 +29,17 @@ def _backend_started() -> bool:
 def set_triton_gemm(enabled: bool) -> None:
     """Turns XLA's Triton GEMMs off (``enabled=False``) for this process, before JAX starts its backend.
 
-    Raises ValueError when the backend has started without the flag, since XLA reads its flags
-    once. A user's own ``--xla_gpu_enable_triton_gemm`` in ``$XLA_FLAGS`` (either value) is kept.
+    Raises ValueError when a GPU backend has started without the flag, since XLA reads its flags
+    once; a started CPU backend has no GEMMs of Triton's, so there it is a no-op. A user's own
+    ``--xla_gpu_enable_triton_gemm`` in ``$XLA_FLAGS`` (either value) is kept.
     """
     flags = os.environ.get("XLA_FLAGS", "").split()
     name = TRITON_GEMM_OFF.split("=")[0]
     if enabled or any(f.split("=")[0] == name for f in flags):
         return
     if _backend_started():
+        if jax.default_backend() == "cpu":
+            return
         raise ValueError(f"triton_gemm=False needs XLA_FLAGS={TRITON_GEMM_OFF} before JAX starts; "
                          "call snntd3_jax.training.runtime.configure first or set the variable")
     os.environ["XLA_FLAGS"] = " ".join([*flags, TRITON_GEMM_OFF])

@@ -71,8 +71,10 @@ def test_smoke_run_scores_every_contender_on_the_same_targets(tmp_path):
 
 
 def test_our_contenders_take_train_options_and_brax_keeps_its_own(monkeypatch, tmp_path):
-    assert peers.ours_overrides("--num-envs 1024 --n-step 3 --triton-gemm false") == {
-        "num_envs": 1024, "n_step": 3, "triton_gemm": False}
+    assert peers.ours_overrides("--n-step 1 --triton-gemm true") == {"n_step": 1, "triton_gemm": True}
+    # as in train.py, a number of envs alone brings the batch, updates and chunk scaled to it
+    assert peers.ours_overrides("--num-envs 256 --batch-size 1024") == {
+        "num_envs": 256, "batch_size": 1024, "updates_per_iter": 4, "iters_per_chunk": 400}
     for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "expected a whole number"),
                       ("--actor mlp", "the actor is the contender's"), ("--num-envs 0", "num_envs")):
         with pytest.raises(peers.PeersError, match=says):

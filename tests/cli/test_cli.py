@@ -18,8 +18,8 @@ from snntd3_jax.policy.loader import load_policy
 from snntd3_jax.training.trainer import make_train
 
 from tests.helpers import ROOT
-TINY_ARGS = [
-    "--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
+TINY_ARGS = [  # the design's recipe (the defaults before 2026-12) at CPU size, as tests.helpers.tiny_config
+    "--preset", "design", "--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
     "--buffer-size", "256", "--warmup-steps", "16", "--iters-per-chunk", "4", "--total-steps", "48",
     "--eval-every", "2", "--eval-episodes", "4", "--checkpoint-every", "1", "--episode-length", "20",
 ]
@@ -368,3 +368,11 @@ def test_evaluate_imu_randomly_corrupted_files_never_trace_back(tmp_path, capsys
         assert code in (0, 2), err
         if code == 2:
             assert err.strip().count("\n") == 0 and f"corrupt{case}.csv" in err
+
+
+def test_train_py_ends_its_process_without_the_interpreters_teardown():
+    code = ("import atexit, jax; from snntd3_jax.cli.train import exit_process; jax.devices(); "
+            "atexit.register(print, 'teardown'); print('the last line', end=''); exit_process(3)")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    # the code comes through and the output written before is flushed, but no teardown ran
+    assert done.returncode == 3 and done.stdout == "the last line", (done.stdout, done.stderr)

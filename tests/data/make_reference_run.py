@@ -35,7 +35,10 @@ METRIC_COLUMNS = ("chunk", "env_steps", "critic_loss", "actor_loss", "q_mean", "
                   "eval_final_distance_mm")
 TINY = dict(num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=2, buffer_size=256,
             warmup_steps=16, iters_per_chunk=4, total_steps=16 + 4 * 4 * 3, eval_every=2, eval_episodes=4,
-            checkpoint_every=1, episode_length=20)
+            checkpoint_every=1, episode_length=20,
+            # the defaults before 2026-12 where today's differ in behaviour: the reference is a run of those
+            n_step=1, exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest",
+            triton_gemm=True, stop_success=0.0, stop_confirm=False)
 
 
 def machine() -> str:

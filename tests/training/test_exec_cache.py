@@ -82,7 +82,7 @@ def test_the_file_name_follows_what_the_program_depends_on(monkeypatch):
 @pytest.mark.slow
 def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tmp_path):
     """train.py twice, each in its own process (where nothing was lowered before the load)."""
-    tiny = ["--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
+    tiny = ["--preset", "design", "--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
             "--buffer-size", "256", "--warmup-steps", "16", "--iters-per-chunk", "4", "--total-steps", "48",
             "--eval-every", "1", "--eval-episodes", "4", "--checkpoint-every", "0", "--episode-length", "20"]
     env = {**os.environ, "SNNTD3_CACHE_DIR": str(tmp_path / "xla"), "JAX_PLATFORMS": "cpu"}

@@ -109,8 +109,12 @@ def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == [runtime.TRITON_GEMM_OFF]
-    # here the backend has started without the flag: too late, and said in one line
+    # here the CPU backend has started without the flag: nothing for it to change, so no error
     monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=0")
+    runtime.set_triton_gemm(False)
+    assert os.environ["XLA_FLAGS"] == "--xla_backend_optimization_level=0"
+    # a started GPU backend without the flag: too late, and said in one line
+    monkeypatch.setattr(runtime.jax, "default_backend", lambda: "gpu")
     with pytest.raises(ValueError, match="before JAX starts"):
         runtime.set_triton_gemm(False)
     monkeypatch.setenv("XLA_FLAGS", "--xla_gpu_enable_triton_gemm=true")  # the user's own choice is kept
