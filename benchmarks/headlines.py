@@ -36,9 +36,9 @@ MEASURES: dict[str, Measure] = {
     "compile": Measure("train.py's compile of the defaults, cold / warm cache", "<= 60 s / <= 10 s", "compile"),
     "to_095": Measure("wall-clock to 0.95 reached and held, SAN defaults, compile included", "<= 3 min (bar 10 min)",
                       "success"),
-    "recipe_cold": Measure("train.py to 0.95, start to exit, cold cache, median of a recipe's seeds", "<= 60 s, 3 seeds",
+    "recipe_cold": Measure("train.py to 0.95, start to exit, cold cache, median of a recipe's seeds", "<= 20 s, 3 seeds",
                            "recipe"),
-    "recipe_warm": Measure("train.py to 0.95, start to exit, warm cache, median of a recipe's seeds", "<= 30 s, 3 seeds",
+    "recipe_warm": Measure("train.py to 0.95, start to exit, warm cache, median of a recipe's seeds", "<= 10 s, 3 seeds",
                            "recipe"),
     "peers": Measure("time to 0.95, SAN / the fastest Brax peer, one call", ">= 5x sooner", "peers"),
     "sb3": Measure("SB3 TD3 on classic MuJoCo: time to 0.95", "ours >= 50x faster", "baseline"),
@@ -132,7 +132,7 @@ def success(data: dict) -> list[Headline]:
 def recipe(data: dict) -> list[Headline]:
     """Per candidate, the median start-to-exit wall-clock of its cold runs, then of its warm ones."""
     out = []
-    kinds = (("recipe_cold", lambda cache: cache == "cold", 60), ("recipe_warm", lambda cache: cache.startswith("warm"), 30))
+    kinds = (("recipe_cold", lambda cache: cache == "cold", 20), ("recipe_warm", lambda cache: cache.startswith("warm"), 10))
     for name in dict.fromkeys(r["candidate"] for r in data["rows"]):
         for measure, selects, target in kinds:
             walls = [r["process_wall_s"] if r.get("reached_095") else INF for r in data["rows"]
@@ -142,7 +142,8 @@ def recipe(data: dict) -> list[Headline]:
             median = statistics.median(walls)
             reached = sum(w != INF for w in walls)
             value = ("not reached" if median == INF else f"{median:.0f} s") + f", `{name}` ({reached} of {len(walls)} seeds reached)"
-            out.append(Headline(measure, value, median, median <= target and reached == len(walls) >= 3))
+            confirmed = reached == len(walls) >= 3  # the measure is a median of 3 seeds: fewer rank after
+            out.append(Headline(measure, value, median if confirmed else median + 1e6, median <= target and confirmed))
     return out
 
 

@@ -30,14 +30,21 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-_MANY_ENVS = ["--num-envs", "1024", "--batch-size", "4096", "--updates-per-iter", "4", "--iters-per-chunk", "100", "--n-step", "3"]
+# the defaults before 2026-12 (snntd3_jax/config.py PRESETS), stopping at the first 0.95 as those runs did
+_DESIGN = ["--preset", "design", "--stop-success", "0.95"]
+_MANY_ENVS = _DESIGN + ["--num-envs", "1024", "--batch-size", "4096", "--updates-per-iter", "4", "--iters-per-chunk", "100",
+                        "--n-step", "3"]
 _NOISE = ["--exploration-noise-min", "0.001", "--exploration-noise-max", "0.4"]
 _CRITIC = ["--critic-widths", "512,512", "--critic-layer-norm", "true"]
 _TF32 = ["--network-precision", "default"]
 CANDIDATES = {
-    "default": ["--num-envs", "256"],  # the README's command
+    "default": [],  # today's defaults, the README's command (the fast recipe since 2026-12)
+    "default_256": ["--num-envs", "256"],  # the design's env count: the defaults scale the batch, updates and chunk
+    # the defaults before 2026-12 at the README's command of then (--num-envs 256); the tables
+    # up to 2026-12-19 call it `default`
+    "design": _DESIGN,
     # 1,024 envs, 4x the batch, half the updates per iteration (16 replays per transition
-    # instead of 32), 3-step returns; chunks of 100 iterations keep evaluations ~0.4M steps apart
+    # instead of 32), 3-step returns; chunks of 100 iterations keep evaluations ~0.1M steps apart
     "n3_1024": _MANY_ENVS,
     "n3_1024_noise": _MANY_ENVS + _NOISE,  # + per-env stds in [0.001, 0.4] (FastTD3's range)
     "n3_1024_noise_ln512": _MANY_ENVS + _NOISE + _CRITIC,  # + a 512-wide layer-norm critic
@@ -52,7 +59,7 @@ CANDIDATES = {
     "n3_1024_noise_tf32_no_triton": _MANY_ENVS + _NOISE + _TF32,
     # the last one through train.py's own options, as a user would type it, stopping only when
     # two evaluations on 1,000 fresh targets each reach 0.96 (a first 0.95 holds 0.93-0.95 on
-    # new targets); checkpoints by time (every 60 s), the default since
+    # new targets); checkpoints by time (every 60 s). The defaults since 2026-12
     "fast": _MANY_ENVS + _NOISE + _TF32 + ["--triton-gemm", "false", "--stop-success", "0.96", "--stop-confirm", "true"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
@@ -62,8 +69,7 @@ CANDIDATE_XLA_FLAGS = {"n3_1024_noise_no_triton": _NO_TRITON, "n3_1024_noise_tf3
 
 def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, cache_dir: Path) -> dict:
     run_dir = out / f"{name}_seed{seed}"
-    stop = [] if "--stop-success" in options else ["--stop-success", "0.95"]  # a candidate may stop higher
-    cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed), *stop,
+    cmd = [sys.executable, str(ROOT / "train.py"), *options, "--seed", str(seed),
            "--time-budget-s", str(budget), "--out", str(run_dir), "--overwrite"]
     env = dict(os.environ, SNNTD3_CACHE_DIR=str(cache_dir))
     xla_flags = " ".join(x for x in (os.environ.get("XLA_FLAGS", ""), CANDIDATE_XLA_FLAGS.get(name, "")) if x)
@@ -71,8 +77,9 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
         env["XLA_FLAGS"] = xla_flags
     env["PYTHONPATH"] = os.pathsep.join(x for x in (str(ROOT), os.environ.get("PYTHONPATH", "")) if x)
     print(f"[{name} seed {seed}] {shlex.join(cmd[1:])}", flush=True)
-    start = time.perf_counter()
+    start, launched = time.perf_counter(), time.time()
     proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    exited = time.time()
     row = {"candidate": name, "seed": seed, "options": options, "xla_flags": xla_flags, "returncode": proc.returncode,
            "process_wall_s": time.perf_counter() - start}
     summary_path = run_dir / "summary.json"
@@ -85,6 +92,9 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     row.update(compile_s=s["compile_s"], train_s=s["train_s"], eval_s=s["eval_s"], run_wall_s=s["wall_s"],
                **{name: s[name] for name in ("setup_s", "init_s", "write_s") if name in s},
                env_steps=s["env_steps"], device=s["device"], last_eval=s["last_eval"],
+               # outside the run: imports, the device's start and the checks before it; the plot and exit after
+               **({"before_run_s": s["started_unix"] - launched, "after_run_s": exited - s["ended_unix"]}
+                  if "started_unix" in s else {}),
                reached_095=first is not None,
                first_095_run_wall_s=first["wall_s"] if first else None,
                first_095_env_steps=first["env_steps"] if first else None,
@@ -99,6 +109,13 @@ def _rest_of_run(row: dict) -> str:
     if "setup_s" not in row:
         return f"{rest:.1f} s"
     return f"{rest:.1f} s ({row['setup_s']:.1f}, {row['init_s']:.1f}, {row['write_s']:.1f})"
+
+
+def _outside_run(row: dict) -> str:
+    """The process's wall clock outside the run's own, with the parts before and after it where the
+    run's summary gave its span on the host's clock."""
+    outside = f"{row['process_wall_s'] - row['run_wall_s']:.1f} s"
+    return outside + (f" ({row['before_run_s']:.1f}, {row['after_run_s']:.1f})" if "before_run_s" in row else "")
 
 
 def render_markdown(data: dict) -> str:
@@ -117,10 +134,10 @@ def render_markdown(data: dict) -> str:
                      f"{r['train_s']:.0f} s", at, f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else None,
                      f"{r['env_steps'] / 1e6:.2f}M",
                      f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}",
-                     f"{r['eval_s']:.1f} s", _rest_of_run(r), f"{r['process_wall_s'] - r['run_wall_s']:.1f} s"])
+                     f"{r['eval_s']:.1f} s", _rest_of_run(r), _outside_run(r)])
     header = ["candidate", "seed", "cache", "process wall, start to exit", "compile", "training", "0.95 at (run wall)",
               "env steps then", "env steps at exit", "last evaluation reached / held", "evaluations",
-              "rest of the run (setup, init, writes)", "outside the run (imports, exit)"]
+              "rest of the run (setup, init, writes)", "outside the run (before, after)"]
     align = "lrlrrrrrrlrrr"
     if any("host" in r for r in data["rows"]):  # rows gathered on several hosts say which
         header.insert(0, "host")
@@ -135,12 +152,17 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--time-budget", type=float, default=75.0, help="seconds of training per run (compile and evaluations excluded)")
     parser.add_argument("--cache", choices=["cold", "warm"], default="cold")
+    parser.add_argument("--cache-dir", type=Path, default=None,
+                        help="--cache warm: the shared cache (default a new empty folder); one that earlier runs "
+                        "filled makes every run a warm start")
     parser.add_argument("--out", type=Path, default=None, help="run directories (default: a temporary folder)")
     parser.add_argument("--extra", default="", help="train.py options added to every candidate, e.g. '--eval-episodes 500' or, for a lone flag, "
                         "--extra=--executable-cache")
     parser.add_argument("--list", action="store_true")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
+    if str(ROOT) not in sys.path:  # run as a script: the table renderer is in the benchmarks package
+        sys.path.insert(0, str(ROOT))
     if args.list:
         for name, options in CANDIDATES.items():
             flags = f"XLA_FLAGS={CANDIDATE_XLA_FLAGS[name]} " if name in CANDIDATE_XLA_FLAGS else ""
@@ -151,14 +173,19 @@ def main(argv: list[str] | None = None) -> dict:
     if unknown:
         parser.error(f"unknown candidate(s) {', '.join(unknown)}: choose from {', '.join(CANDIDATES)}")
     out = args.out or Path(tempfile.mkdtemp(prefix="snntd3_recipe_"))
-    shared_cache = Path(tempfile.mkdtemp(prefix="snntd3_recipe_cache_"))
+    if args.cache_dir is not None and args.cache != "warm":
+        parser.error("--cache-dir is the shared cache of --cache warm")
+    shared_cache = args.cache_dir or Path(tempfile.mkdtemp(prefix="snntd3_recipe_cache_"))
+    shared_cache.mkdir(parents=True, exist_ok=True)
     rows = []
     for seed in args.seeds:
         for name in names:
             cache = shared_cache if args.cache == "warm" else Path(tempfile.mkdtemp(prefix=f"snntd3_cache_{name}_"))
+            # a candidate's first run of a warm series finds nothing of its own in an empty cache: a cold start
+            warm = args.cache == "warm" and (any(r["candidate"] == name for r in rows) or args.cache_dir is not None
+                                             and any(shared_cache.iterdir()))
             row = run_one(name, CANDIDATES[name] + shlex.split(args.extra), seed, args.time_budget, out, cache)
-            # a candidate's first run of a warm series finds nothing of its own in the cache: a cold start
-            row["cache"] = "warm" if args.cache == "warm" and any(r["candidate"] == name for r in rows) else "cold"
+            row["cache"] = "warm" if warm else "cold"
             if "--executable-cache" in row["options"] and row["cache"] == "warm":
                 row["cache"] = "warm, executable cache"
             rows.append(row)

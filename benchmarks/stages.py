@@ -28,7 +28,7 @@ from typing import Callable
 from benchmarks import (
     classic_step, cli_runs, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
     following, headlines, imu_broad, live_latency, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
-    sim2sim_table, train_throughput,
+    sim2sim_table, startup_cost, train_throughput,
 )
 from benchmarks.runner import load_json, python_command, run_command, script_run
 
@@ -243,6 +243,8 @@ STAGES: dict[str, Stage] = _registry(
     Stage("sim2sim", "sim2sim_table.py: the released SAN on MJX and classic MuJoCo, 1,000 identical episodes "
           "(--sim2sim-checkpoint)", run_sim2sim, sim2sim_table.render_markdown, headline=headlines.sim2sim,
           page="sim2sim"),
+    script_stage("startup", startup_cost, "startup_cost.py: what a train.py process spends outside its run: the "
+                 "imports, the device's start, the exit, each in fresh processes", "--json", "{json}", page="recipe"),
     Stage("recipe", "recipe_probe.py: train.py to 0.95 from a cold cache, today's defaults and the FastTD3-style "
           "candidates (--recipe-candidates; only when named)", run_recipe, recipe_probe.render_markdown,
           headline=headlines.recipe, output=recipe_name, page="recipe", opt_in=True),

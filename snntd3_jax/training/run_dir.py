@@ -86,6 +86,9 @@ class RunFiles(Hook):
         self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
         summary["wall_s"] = run_.wall_s()
+        # the run's clock on the host's: what a process timed from outside spent before and after it
+        summary["ended_unix"] = time.time()
+        summary["started_unix"] = summary["ended_unix"] - summary["wall_s"]
         write_text_atomic(self.run_dir / "summary.json", json.dumps(jsonable(summary), indent=2) + "\n")
         plot_curve(self.run_dir)
         self.summary = summary

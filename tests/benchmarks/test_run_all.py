@@ -409,8 +409,13 @@ def test_recipe_table_and_headline_carry_the_stored_numbers(stored):
     # median of 50 s, 58 s and a failed seed (never reached): 58 s, and not met since a seed failed
     assert ("recipe_cold", "58 s, `fast` (2 of 3 seeds reached)", False) in heads
     assert ("recipe_cold", "not reached, `default` (0 of 1 seeds reached)", False) in heads
-    # warm starts are their own measure: under 30 s, but two seeds are not the three the target asks for
+    # warm starts are their own measure: two seeds are not the three the target asks for
     assert ("recipe_warm", "26 s, `fast` (2 of 2 seeds reached)", False) in heads
+    # in the summary, a recipe confirmed on 3 seeds goes before a faster one of fewer seeds
+    three = {**data["rows"][0], "candidate": "three", "reached_095": True, "process_wall_s": 40.0, "cache": "cold"}
+    rows = [{**three, "seed": s} for s in range(3)] + [{**three, "candidate": "lucky", "process_wall_s": 20.0}]
+    found = [(h, {"date": "2026-12-24"}) for h in headlines.recipe({**data, "rows": rows})]
+    assert headlines.best(found)["recipe_cold"][0].value == "40 s, `three` (3 of 3 seeds reached)"
     assert "| fast | 5 | warm, executable cache | 28 s | 2 s |" in text
     assert not any("default" in value for measure, value, _ in heads if measure == "recipe_warm")
     assert stages.STAGES["recipe"].opt_in
@@ -531,3 +536,10 @@ def test_scan_stage_with_a_candidate_takes_its_config_and_a_file_of_its_own(monk
     (name, cmd), = _stage_commands(tmp_path, monkeypatch, "scan", argv=["--scan-candidate", "fast"])
     assert name == "scan_fast" and cmd[cmd.index("--candidate") + 1] == "fast"
     assert "--num-envs" not in cmd and "--network-precision" not in cmd  # the candidate's own
+
+
+def test_startup_table_carries_the_stored_numbers(stored):
+    text = report.render_block("startup", stored["startup"])
+    assert _cells(_row(text, "jax backend"))[:5] == ["jax backend", "2.53 s", "2.50 s", "0.61 s", "2.40 s"]
+    assert _cells(_row(text, "train.py --help"))[3] == "-"  # a script's own exit is not split off
+    assert "failed: import orbax.checkpoint" in _row(text, "orbax")

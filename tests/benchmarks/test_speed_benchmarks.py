@@ -3,6 +3,7 @@ isolation of a bad XLA flag, the cost column, candidates that train.py accepts, 
 attribution and chunk timing through the product's compile_programs and run driver."""
 
 import argparse
+from pathlib import Path
 
 import pytest
 
@@ -141,3 +142,25 @@ def test_a_scan_of_tiny_members_compiles_and_times_through_the_product():
     assert row["env_steps_per_s_total"] == 4 * iters * envs / row["chunk_s"]
     assert row["updates_per_s_total"] == 4 * iters * base.td3.updates_per_iter / row["chunk_s"]
     assert 0 < row["memory_per_member_mib"] < 64  # a tiny state, its replay buffer and the chunk's temporaries
+
+
+def test_a_recipe_run_splits_the_process_wall_clock_at_the_runs_own(monkeypatch, tmp_path):
+    import json
+    import time
+
+    def fake_run(cmd, env, **kwargs):  # stands in for train.py: 0.2 s before its run, 0.1 s of run, 0.2 s after
+        time.sleep(0.2)
+        start = time.time()
+        time.sleep(0.1)
+        summary = {"compile_s": 0.0, "train_s": 0.1, "eval_s": 0.0, "wall_s": 0.1, "env_steps": 1, "device": "cpu",
+                   "last_eval": None, "first_success": None, "started_unix": start, "ended_unix": start + 0.1}
+        run_dir = Path(cmd[cmd.index("--out") + 1])
+        run_dir.mkdir(parents=True)
+        (run_dir / "summary.json").write_text(json.dumps(summary))
+        time.sleep(0.2)
+        return argparse.Namespace(returncode=0, stdout="", stderr="")
+
+    monkeypatch.setattr(probe.subprocess, "run", fake_run)
+    row = probe.run_one("default", probe.CANDIDATES["default"], 0, 1.0, tmp_path, tmp_path / "cache")
+    assert row["before_run_s"] == pytest.approx(0.2, abs=0.08) and row["after_run_s"] == pytest.approx(0.2, abs=0.08)
+    assert row["before_run_s"] + row["run_wall_s"] + row["after_run_s"] == pytest.approx(row["process_wall_s"], abs=0.05)

@@ -51,7 +51,12 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
 
     config = tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 2)
     forget_compiled()  # compile here: the compile is one of the parts accounted for
+    called = time.time()
     summary = run_training(config, tmp_path / "run", echo=lambda s: None, tensorboard=SlowWriter)
+    returned = time.time()
+    # the run's span on the host's clock lies inside the call and is its wall clock
+    assert called <= summary["started_unix"] < summary["ended_unix"] <= returned
+    assert summary["ended_unix"] - summary["started_unix"] == pytest.approx(summary["wall_s"], abs=0.01)
     assert opened_on == [False]
     steps = sorted({step for key, step in written if key == "held_rate"})
     assert len(steps) == summary["chunks"] and written[-1] == ("closed", -1)
