@@ -192,10 +192,10 @@ def main(argv: list[str] | None = None) -> dict:
             print(json.dumps(row), flush=True)
             if args.json:  # written as it goes: a run cut short keeps the finished rows
                 Path(args.json).write_text(json.dumps({"time_budget_s": args.time_budget, "rows": rows}, indent=2))
+    from benchmarks._tables import show_and_save
+
     result = {"time_budget_s": args.time_budget, "rows": rows}
-    print("\n" + render_markdown(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    show_and_save(result, render_markdown, args.json)
     return result
 
 

@@ -17,7 +17,6 @@ stay in the OS's file cache, as they would for a user's second run; the first pr
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import subprocess
@@ -123,10 +122,10 @@ def main(argv: list[str] | None = None) -> dict:
     names = args.probe or [*PROBES, HELP]
     if "python" not in names:
         names = ["python", *names]  # the reference every other probe is read against
+    from benchmarks._tables import show_and_save
+
     result = {"repeats": args.repeats, "rows": measure(names, args.repeats)}
-    print("\n" + render_markdown(result))
-    if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=2))
+    show_and_save(result, render_markdown, args.json)
     return result
 
 

@@ -10,16 +10,15 @@ DATA = ROOT / "tests" / "data"
 
 
 def tiny_config(**overrides):
-    """A TrainConfig small enough to compile and run in seconds on a CPU."""
-    from snntd3_jax.config import TrainConfig
+    """A TrainConfig small enough to compile and run in seconds on a CPU: the design's recipe (the
+    defaults before 2026-12, as the CLI tests' ``--preset design``) at that size."""
+    from snntd3_jax.config import PRESETS, TrainConfig
 
     values = dict(
+        PRESETS["design"],
         num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=2, buffer_size=256,
         warmup_steps=16, iters_per_chunk=4, total_steps=16 + 4 * 4 * 3, eval_every=2, eval_episodes=4,
         checkpoint_every=1, episode_length=20,
-        # the defaults before 2026-12 where today's differ in behaviour, so that tiny runs stay as they were
-        n_step=1, exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest", triton_gemm=True,
-        stop_success=0.0, stop_confirm=False,
     )
     values.update(overrides)
     return TrainConfig.of(**values)
