@@ -42,9 +42,13 @@ Contenders:
   reward scaling, number of envs, discount; ``SWEEP``) at ``--sweep-budget-s``, then the best
   at the full budget.
 
-Every contender runs with ``jax_default_matmul_precision`` = ``--matmul-precision`` (default
-'highest': float32 physics and networks, as our defaults) and without the persistent
-compilation cache, so every compile is cold. Compile time is the sum of the tracing, lowering
+The compile levers are each contender's own: ours run as ``train.py`` would run their config
+(its ``matmul_precision`` for the physics, ``network_precision`` for the networks, and
+``triton_gemm``: float32 physics, TF32 networks and Triton GEMMs off in the defaults); the Brax
+contenders run with ``jax_default_matmul_precision`` = ``--matmul-precision`` (default 'highest')
+and Triton GEMMs on unless ``--peer-triton-gemm false``, so that each lever we use can be measured
+for them too. No contender uses the persistent compilation cache, so every compile is cold.
+Compile time is the sum of the tracing, lowering
 and XLA-compile durations that JAX reports (``jax.monitoring``); ours compiles its three
 programs concurrently, so that sum can exceed the wall-clock they took. Env steps per second
 are those of training between the first and the last scoring point, scoring time left out
@@ -308,14 +312,26 @@ def run_brax_sac(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]
     return {"settings": settings, "q_network_layer_norm": True, "actor_steps_per_epoch": actor_steps_per_epoch}
 
 
+def compile_levers(name: str, overrides: dict, args) -> tuple[str, bool]:
+    """The default matmul precision and whether XLA's Triton GEMMs are on for contender ``name``:
+    ours as their config says (the defaults, or the recipe's overrides), as ``train.py`` would
+    run them; Brax's as ``--matmul-precision`` and ``--peer-triton-gemm``."""
+    if name in OURS:
+        from snntd3_jax.config import TrainConfig
+
+        program = TrainConfig.of(**overrides).program
+        return program.matmul_precision, program.triton_gemm
+    return args.matmul_precision, args.peer_triton_gemm == "true"
+
+
 def worker(args) -> int:
     """One contender in this process; writes its result JSON to ``args.result``."""
     from snntd3_jax.training import runtime
 
     overrides = json.loads(args.overrides)
-    ours = args.worker in OURS  # a recipe may turn XLA's Triton GEMMs off, before JAX starts
-    runtime.configure(args.matmul_precision, compilation_cache=False,
-                      triton_gemm=overrides.get("triton_gemm", True) if ours else True)
+    ours = args.worker in OURS
+    precision, triton_gemm = compile_levers(args.worker, overrides, args)
+    runtime.configure(precision, compilation_cache=False, triton_gemm=triton_gemm)  # before JAX starts
     import jax
 
     length = SMOKE["episode_length"] if args.smoke else 500
@@ -333,7 +349,8 @@ def worker(args) -> int:
     last_steps = curve[-1]["env_steps"] if curve else 0
     result = {
         "name": args.worker, "overrides": overrides, "budget_s": args.budget_s, "card": jax.devices()[0].device_kind,
-        "backend": jax.default_backend(), "jax": jax.__version__, "matmul_precision": args.matmul_precision,
+        "backend": jax.default_backend(), "jax": jax.__version__, "matmul_precision": precision,
+        "triton_gemm": triton_gemm,
         "eval_episodes": episodes, "episode_length": length, "eval_seed": EVAL_SEED, "wall_s": wall_s,
         "compile_s": clock.seconds, "eval_s": scorer.eval_s, "env_steps": last_steps,
         "env_steps_per_s": steady_rate(curve), "curve": curve, **summarise(curve), **extra,
@@ -390,7 +407,8 @@ def _run_contender(name: str, overrides: dict, budget_s: float, args, out_dir: P
     result = out_dir / f"{tag}.json"
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", name, "--overrides", json.dumps(overrides),
            "--budget-s", str(budget_s), "--eval-interval-s", str(args.eval_interval_s),
-           "--matmul-precision", args.matmul_precision, "--result", str(result)] + (["--smoke"] if args.smoke else [])
+           "--matmul-precision", args.matmul_precision, "--peer-triton-gemm", args.peer_triton_gemm,
+           "--result", str(result)] + (["--smoke"] if args.smoke else [])
     print(f"== {tag}: {LABELS[name]} {overrides or ''} budget {budget_s:.0f}s", flush=True)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
     limit = budget_s * 1.5 + 600  # a hung child must not hold the whole call
@@ -549,7 +567,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ours-options", default="", metavar='"OPTIONS"',
                         help="train.py options for our contenders instead of the defaults, e.g. \"--num-envs 1024 "
                              "--n-step 3\" (their stopping options play no part: the scoring decides)")
-    parser.add_argument("--matmul-precision", default="highest", choices=("highest", "high", "default"))
+    parser.add_argument("--matmul-precision", default="highest", choices=("highest", "high", "default"),
+                        help="the Brax contenders' jax_default_matmul_precision (ours follow their config's)")
+    parser.add_argument("--peer-triton-gemm", default="true", choices=("true", "false"),
+                        help="the Brax contenders' XLA Triton GEMMs (ours follow their config's)")
     parser.add_argument("--json", type=str, help="where the results go (per-run files beside it, in a folder of its name)")
     parser.add_argument("--markdown", type=str, help="also write the table here")
     parser.add_argument("--plot", type=str, help="also draw held rate against wall-clock here (PNG)")

@@ -68,6 +68,10 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
     add("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     add("--peers-ours-options", default="", metavar='"OPTIONS"',
         help="peers stage: train.py options for our contenders instead of the defaults")
+    add("--peers-matmul-precision", default="highest", choices=("highest", "high", "default"),
+        help="peers stage: the Brax contenders' jax_default_matmul_precision (ours follow their config)")
+    add("--peers-triton-gemm", default="true", choices=("true", "false"),
+        help="peers stage: XLA's Triton GEMMs for the Brax contenders")
     add("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     add("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     add("--candidates", nargs="+", default=[], metavar="LABEL=PATH",

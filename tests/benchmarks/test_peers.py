@@ -90,3 +90,15 @@ def test_our_contenders_take_train_options_and_brax_keeps_its_own(monkeypatch, t
                                             "--json", str(tmp_path / "p.json"), "--budget-s", "1"])
     peers.drive(args)
     assert seen == {"snn": {"n_step": 3}, "mlp": {"n_step": 3}, "brax_ppo": {}}
+
+
+def test_compile_levers_are_the_configs_for_ours_and_the_flags_for_brax():
+    def levers(name, overrides, *flags):
+        return peers.compile_levers(name, overrides, peers.build_parser().parse_args(["--json", "x", *flags]))
+
+    # ours run as train.py runs their config: the defaults' float32 physics and Triton off, or the recipe's
+    assert levers("snn", {}, "--matmul-precision", "default", "--peer-triton-gemm", "true") == ("highest", False)
+    assert levers("mlp", {"triton_gemm": True, "matmul_precision": "high"}) == ("high", True)
+    # Brax's follow the flags, Triton on unless asked otherwise
+    assert levers("brax_ppo", {}) == ("highest", True)
+    assert levers("brax_sac", {}, "--matmul-precision", "default", "--peer-triton-gemm", "false") == ("default", False)
