@@ -239,7 +239,9 @@ def _brax_scoring(scorer: Scorer):
     return score
 
 
-def run_brax_ppo(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]:
+def run_brax_ppo(scorer: Scorer, overrides: dict, smoke: bool, policy_path: Path | None = None) -> dict[str, Any]:
+    """Brax PPO until scored at success or out of budget; its last scored policy goes to
+    ``policy_path`` (``brax_policy.save_ppo_policy``), for posture_trap.py's ``--brax-ppo``."""
     from brax.training.agents.ppo import train as ppo
 
     from envs.brax import BraxReacher3D, wrap_for_training
@@ -248,10 +250,13 @@ def run_brax_ppo(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]
     per_training_step = settings["batch_size"] * settings["unroll_length"] * settings["num_minibatches"]
     cap = 10**6 * per_training_step  # never reached: training ends by _Stop
     score = _brax_scoring(scorer)
+    scored: dict[str, Any] = {}
 
     def policy_params_fn(current_step, make_policy, params):
-        if current_step > 0 and scorer.due() and scorer.record(lambda: score(make_policy, params), int(current_step)):
-            raise _Stop
+        if current_step > 0 and scorer.due():
+            scored["params"] = params
+            if scorer.record(lambda: score(make_policy, params), int(current_step)):
+                raise _Stop
 
     env = BraxReacher3D(episode_length=scorer.episode_length)
     try:
@@ -260,7 +265,13 @@ def run_brax_ppo(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]
                   policy_params_fn=policy_params_fn, **settings)
     except _Stop:
         pass
-    return {"settings": settings}
+    extra: dict[str, Any] = {"settings": settings}
+    if policy_path is not None and "params" in scored:
+        from benchmarks.brax_policy import save_ppo_policy
+
+        save_ppo_policy(policy_path, scored["params"], env.observation_size, env.action_size, settings)
+        extra["policy"] = str(policy_path)
+    return extra
 
 
 def run_brax_sac(scorer: Scorer, overrides: dict, smoke: bool) -> dict[str, Any]:
@@ -341,7 +352,7 @@ def worker(args) -> int:
     if ours:
         extra = run_ours(args.worker, scorer, overrides, args.smoke)
     elif args.worker == "brax_ppo":
-        extra = run_brax_ppo(scorer, overrides, args.smoke)
+        extra = run_brax_ppo(scorer, overrides, args.smoke, Path(args.result).with_suffix(".policy.npz"))
     else:
         extra = run_brax_sac(scorer, overrides, args.smoke)
     wall_s = scorer.clock()

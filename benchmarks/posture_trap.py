@@ -17,6 +17,8 @@ and runs each policy for ``--steps`` control steps. A target counts as reached w
 fingertip comes within the success radius, and as held after HOLD_STEPS steps in a row there.
 
     python benchmarks/posture_trap.py --checkpoint release=checkpoints/reacher3d_snn --json out.json
+    python benchmarks/posture_trap.py --checkpoint release=checkpoints/reacher3d_snn \\
+        --brax-ppo ppo=runs/peers/brax_ppo.policy.npz --json out.json    # peers.py's PPO, the extra brax
 """
 
 from __future__ import annotations
@@ -91,8 +93,10 @@ def parse_checkpoint(text: str) -> tuple[str, Path]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
-    p.add_argument("--checkpoint", type=parse_checkpoint, action="append", required=True,
+    p.add_argument("--checkpoint", type=parse_checkpoint, action="append", default=[],
                    metavar="[LABEL=]PATH", help="a policy (repeat for several)")
+    p.add_argument("--brax-ppo", type=parse_checkpoint, action="append", default=[], metavar="[LABEL=]FILE",
+                   help="a Brax PPO policy that peers.py wrote (its .policy.npz; the extra brax)")
     p.add_argument("--elevations", type=float, nargs="+", default=list(DEFAULT_ELEVATIONS),
                    help=f"target elevations, degrees ({' '.join(f'{e:g}' for e in DEFAULT_ELEVATIONS)})")
     p.add_argument("--azimuths", type=int, default=8, help="targets per elevation, evenly around the base (8)")
@@ -101,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=300, help="control steps per episode (300: 3 s)")
     p.add_argument("--json", type=Path, default=None, help="write the results here")
     args = p.parse_args(argv)
+    if not args.checkpoint and not args.brax_ppo:
+        p.error("give at least one --checkpoint or --brax-ppo")
     if args.azimuths < 1 or args.steps < 1:
         p.error("--azimuths and --steps must be >= 1")
     if any(not -90 < e < 90 for e in args.elevations):
@@ -108,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from envs import task
     from envs.classic import Reacher3DEnv
-    from snntd3_jax.files import CheckpointError
+    from snntd3_jax.files import CheckpointError, first_line
     from snntd3_jax.imu.mapping import DEFAULT_RADIUS
     from snntd3_jax.policy.loader import load_policy
 
@@ -121,6 +127,14 @@ def main(argv: list[str] | None = None) -> int:
             policies[label] = load_policy(path).numpy_policy()
         except CheckpointError as err:
             print(f"posture_trap.py: error: {err}", file=sys.stderr)
+            return 2
+    for label, path in args.brax_ppo:
+        try:
+            from benchmarks.brax_policy import load_ppo_policy
+
+            policies[label] = load_ppo_policy(path)
+        except (ImportError, OSError, ValueError) as err:
+            print(f"posture_trap.py: error: --brax-ppo {path}: {first_line(err)}", file=sys.stderr)
             return 2
 
     env = Reacher3DEnv()
@@ -140,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  {label} {start} {elevation:g} deg: reached {rows[-1]['reached']}/{len(episodes)}, "
                       f"held {rows[-1]['held']}", file=sys.stderr, flush=True)
     results = {
-        "checkpoints": {label: str(path) for label, path in args.checkpoint},
+        "checkpoints": {label: str(path) for label, path in args.checkpoint + args.brax_ppo},
         "radius_m": radius, "azimuths": args.azimuths, "steps": args.steps, "control_dt_s": task.CONTROL_DT,
         "success_radius_m": env.success_radius, "hold_steps": task.HOLD_STEPS,
         "shoulder_range": [-task.SHOULDER_LIMIT, task.SHOULDER_LIMIT], "poses": poses, "rows": rows, "host": platform.node(),

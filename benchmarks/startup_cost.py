@@ -40,6 +40,10 @@ PROBES = {
     "matplotlib": "import matplotlib.figure, matplotlib.backends.backend_agg",
     "train.py's modules": "import snntd3_jax.cli.train, snntd3_jax.training.run_dir",
     "train.py's modules and backend": "import snntd3_jax.cli.train, snntd3_jax.training.run_dir, jax; jax.devices()",
+    # the same with the device's start in a thread while the modules import: what overlapping them would save
+    "train.py's modules, backend in a thread": (
+        "import threading, jax; t = threading.Thread(target=jax.devices); t.start(); "
+        "import snntd3_jax.cli.train, snntd3_jax.training.run_dir; t.join()"),
 }
 HELP = "train.py --help"  # the script itself, its imports and argparse, then exit
 
