@@ -331,8 +331,9 @@ class RunConfig(Section):
 
     ROLE = HOST
     POSITIVE = ("total_steps",)
-    NON_NEGATIVE = ("seed", "eval_every", "stop_success", "checkpoint_every", "checkpoint_every_s", "time_budget_s")
-    AT_MOST = {"stop_success": 1.0}
+    NON_NEGATIVE = ("seed", "eval_every", "stop_success", "eval_gate", "checkpoint_every", "checkpoint_every_s",
+                    "time_budget_s")
+    AT_MOST = {"stop_success": 1.0, "eval_gate": 1.0}
 
     seed: int = 0
     """Seed of the run (parameters, envs, exploration, replay sampling)."""
@@ -347,6 +348,12 @@ class RunConfig(Section):
     stop_confirm: bool = True
     """Before stopping (and before counting a first success), evaluate again on as many fresh
     targets; both evaluations must reach the rate, so that one lucky draw does not end a run."""
+    eval_gate: float = 0.9
+    """A run that stops at stop_success starts its scheduled evaluations once the training
+    episodes of a chunk have held at least this share (0: from the first chunk); the last
+    chunk's evaluation always runs. The training episodes' held rate is known every chunk at
+    no cost and runs a little below the evaluation's, so this skips the evaluations that
+    could not stop the run."""
     checkpoint_every: int = 0
     """Chunks between checkpoints (0: by time alone, see checkpoint_every_s; the last one is always written)."""
     checkpoint_every_s: float = 60.0
@@ -509,15 +516,16 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The defaults: FastTD3's shape (1,024 envs, batches of 4,096, 4 updates per iteration, so 16
     # replays of each transition, 3-step returns, per-env exploration stds) with TF32 networks and
     # cuBLAS GEMMs, stopping at a confirmed 0.96 (docs/learner.md; benchmarks/pages/recipe.md has its
-    # runs); its batch, updates and chunk follow --num-envs (scaled_to_envs)
+    # runs), evaluating once the training episodes hold 0.9; its batch, updates and chunk follow
+    # --num-envs (scaled_to_envs)
     "fast": dict(n_step=3, exploration_noise_min=0.001, exploration_noise_max=0.4, network_precision="default",
-                 triton_gemm=False, stop_success=0.96, stop_confirm=True),
+                 triton_gemm=False, stop_success=0.96, stop_confirm=True, eval_gate=0.9),
     # The design's recipe, the defaults until 2026-12: 256 envs, batches of 1,024, 8 updates per
     # iteration (32 replays of each transition), one-step returns, one exploration std of 0.1,
     # float32 networks, XLA's Triton GEMMs, training to total_steps
     "design": dict(num_envs=256, batch_size=1024, updates_per_iter=8, iters_per_chunk=250, n_step=1,
                    exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest",
-                   triton_gemm=True, stop_success=0.0, stop_confirm=False),
+                   triton_gemm=True, stop_success=0.0, stop_confirm=False, eval_gate=0.0),
     # For a laptop's CPU, where gradient updates cost most: smaller networks (128 neurons, T = 3),
     # 1,024 envs and 2 updates of 512 transitions per env step of all of them, 3-step returns,
     # per-env exploration stds; few, small evaluations; stops after 330 s of training, so that
@@ -525,7 +533,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "cpu": dict(num_envs=1024, hidden=128, timesteps=3, batch_size=512, updates_per_iter=2, n_step=3,
                 exploration_noise_min=0.001, exploration_noise_max=0.4, iters_per_chunk=50, eval_every=20,
                 eval_episodes=200, checkpoint_every_s=120.0, time_budget_s=330.0, total_steps=1_000_000_000,
-                network_precision="highest", stop_success=0.0, stop_confirm=False),
+                network_precision="highest", stop_success=0.0, stop_confirm=False, eval_gate=0.0),
 }
 
 # What the defaults keep when ``num_envs`` changes (``scaled_to_envs``)

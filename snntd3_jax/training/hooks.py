@@ -2,11 +2,13 @@
 
 * ``DivergenceCheck``: a non-finite loss or parameter stops the run before anything of that
   chunk is written, so the last checkpoint stays the last good one;
-* ``Evaluator``: every ``eval_every`` chunks and after the last, the deterministic policy on
-  fresh targets; the stop rule (``stop_success``, with ``stop_confirm`` a second evaluation on
+* ``Evaluator``: every ``eval_every`` chunks (in a run with a stop rule, once the training
+  episodes have held ``eval_gate``) and after the last, the deterministic policy on fresh
+  targets; the stop rule (``stop_success``, with ``stop_confirm`` a second evaluation on
   as many fresh targets) and the first success;
-* ``BestPolicy``: ``policy_best/`` rewritten whenever an evaluation beats the earlier ones
-  (the lower of its reached and held rates, then held);
+* ``BestPolicy``: ``policy_best/``, the actor of the evaluation that beat the earlier ones (the
+  lower of its reached and held rates, then held), kept on the device and written on the
+  checkpoints' schedule and at the end;
 * ``CsvLog``: ``log.csv``, and TensorBoard events on a background thread where installed;
 * ``Progress``: the printed line per chunk;
 * ``Checkpointer``: every ``checkpoint_every`` chunks or ``checkpoint_every_s`` seconds, and at
@@ -84,6 +86,8 @@ class Evaluator(Hook):
 
     def start(self, run: Run) -> None:
         self.key = eval_key(run.config)
+        cfg = run.config.run
+        self.gated = cfg.stop_success > 0 and cfg.eval_gate > 0  # until the training episodes hold eval_gate
 
     def _evaluate(self, run: Run, key: jax.Array) -> dict[str, Any]:
         with timed(run.meta, "eval_s"):
@@ -91,7 +95,12 @@ class Evaluator(Hook):
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         cfg = run.config.run
-        if not ((cfg.eval_every and report.chunk % cfg.eval_every == 0) or report.final):
+        if self.gated and report.row["episodes"] and float(report.row["held_rate"]) >= cfg.eval_gate:
+            self.gated = False
+            run.echo(f"the training episodes held {float(report.row['held_rate']):.3f} >= {cfg.eval_gate:g}: "
+                     "evaluating from here on")
+        scheduled = cfg.eval_every and report.chunk % cfg.eval_every == 0 and not self.gated
+        if not (scheduled or report.final):
             return
         key = jax.random.fold_in(self.key, report.chunk)
         summary = self._evaluate(run, key)
@@ -124,19 +133,53 @@ def write_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict
 
 
 class BestPolicy(Hook):
-    """Keeps the actor of the best evaluation so far in ``policy_dir``."""
+    """Keeps the actor of the best evaluation so far in ``policy_dir``.
+
+    When an evaluation beats the earlier ones its actor is copied on the device (the chunk that
+    follows donates the state) and written later: on the checkpoints' schedule
+    (``checkpoint_every`` chunks, ``checkpoint_every_s`` seconds) and at the end, also the end of
+    a run stopped by an error. So the writes leave the loop of a short run, and a crash loses
+    no more of policy_best/ than of the checkpoints. ``run.meta["best_eval"]`` is the evaluation
+    of the policy on disk.
+    """
 
     def __init__(self, policy_dir: Path):
         self.policy_dir = policy_dir
+        self.pending: tuple[dict[str, Any], Any] | None = None  # (evaluation, actor) not yet written
+        self.run: Run | None = None
+
+    def start(self, run: Run) -> None:
+        self.run, self.written_at = run, time.perf_counter()
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         record = report.evaluation
-        best = run.meta.get("best_eval")
-        if record is None or (best is not None and score(record) <= score(best)):
+        best = self.pending[0] if self.pending is not None else run.meta.get("best_eval")
+        if record is not None and (best is None or score(record) > score(best)):
+            self.pending = (record, jax.tree.map(lambda x: x.copy(), run.state.learner.actor_params))
+        cfg = run.config.run
+        by_chunks = cfg.checkpoint_every and report.chunk % cfg.checkpoint_every == 0
+        by_time = cfg.checkpoint_every_s and time.perf_counter() - self.written_at >= cfg.checkpoint_every_s
+        if self.pending is not None and (by_chunks or by_time):
+            self.write(run)
+
+    def write(self, run: Run) -> None:
+        """Writes the pending best actor, if any."""
+        if self.pending is None:
             return
-        run.meta["best_eval"] = record
+        record, actor_params = self.pending
         with timed(run.phases, "write_s"):  # on this thread: orbax's saves must not overlap
-            write_policy(self.policy_dir, run.config, run.state.learner.actor_params, {"best_eval": record})
+            write_policy(self.policy_dir, run.config, actor_params, {"best_eval": record})
+        run.meta["best_eval"], self.pending, self.written_at = record, None, time.perf_counter()
+
+    def finish(self, run: Run) -> None:
+        self.write(run)
+
+    def close(self) -> None:
+        if self.pending is not None and self.run is not None:  # the run stopped on an error: keep its best
+            try:
+                self.write(self.run)
+            except WriteFailed as err:
+                self.run.echo(f"policy_best not written: {err}")
 
 
 class Background:
@@ -274,6 +317,8 @@ class Progress(Hook):
         env, cfg = run.config.env, run.config.run
         mm = env.success_radius * 1e3
         every = f"every {cfg.eval_every} chunks and at the end" if cfg.eval_every else "at the end"
+        if cfg.eval_every and cfg.stop_success > 0 and cfg.eval_gate > 0:
+            every = f"every {cfg.eval_every} chunks once the training episodes hold {cfg.eval_gate:g}, and at the end"
         run.echo(f"each line: env steps so far, speed, then the training episodes that ended in the chunk: their mean "
                  f"return, 'reached' (the share whose fingertip came within {mm:g} mm of the target) and 'held' "
                  f"(within {mm:g} mm over the last 50 steps); 'eval' is the policy without noise on "

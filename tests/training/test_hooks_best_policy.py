@@ -49,3 +49,54 @@ def test_best_policy_holds_the_actor_of_the_best_evaluation(tmp_path):
 
 def jax_leaves(tree):
     return [np.asarray(x) for x in jax.tree.leaves(tree)]
+
+
+def test_a_short_run_writes_its_best_actor_once_at_the_end_and_an_error_still_writes_it(tmp_path, monkeypatch):
+    from snntd3_jax.training import hooks
+
+    written = []
+    real_write = hooks.write_policy
+
+    def counting_write(policy_dir, config, actor_params, info):
+        written.append(info["best_eval"]["chunk"])
+        real_write(policy_dir, config, actor_params, info)
+
+    monkeypatch.setattr(hooks, "write_policy", counting_write)
+    # checkpoints only at the end and every hour: no write of policy_best falls inside the loop
+    config = tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 4, checkpoint_every=0, checkpoint_every_s=3600.0)
+    summary = run_training(config, tmp_path / "run", echo=lambda s: None)
+    assert written == [summary["best_eval"]["chunk"]]
+    # the actor written at the end is the one of the best chunk, copied before later chunks donated the state
+    run_training(config, tmp_path / "cut", echo=lambda s: None, max_chunks=summary["best_eval"]["chunk"])
+    for a, b in zip(jax_leaves(load_policy(tmp_path / "cut").params),
+                    jax_leaves(load_policy(tmp_path / "run" / "policy_best").params)):
+        np.testing.assert_array_equal(a, b)
+
+    # a run that stops on an error after its third chunk keeps its best so far
+    written.clear()
+    real_csv = hooks.CsvLog.after_chunk
+
+    def failing_csv(self, run, report):
+        real_csv(self, run, report)
+        if report.chunk == 3:
+            raise RuntimeError("a failure in the loop")
+
+    monkeypatch.setattr(hooks.CsvLog, "after_chunk", failing_csv)
+    try:
+        run_training(config, tmp_path / "failed", echo=lambda s: None)
+    except RuntimeError:
+        pass
+    assert len(written) == 1 and written[0] <= 3
+    assert json.loads((tmp_path / "failed" / "policy_best" / "policy.json").read_text())["info"]["best_eval"]["chunk"] == written[0]
+
+
+def test_checkpoints_by_chunk_write_the_pending_best_with_them(tmp_path, monkeypatch):
+    from snntd3_jax.training import hooks
+
+    written = []
+    monkeypatch.setattr(hooks, "write_policy", lambda d, c, p, info: written.append(info["best_eval"]["chunk"]))
+    config = tiny_config(eval_every=1, total_steps=16 + 4 * 4 * 4, checkpoint_every=2, checkpoint_every_s=0.0)
+    summary = run_training(config, tmp_path / "run", echo=lambda s: None)
+    # with chunk 2's checkpoint (the best of chunks 1-2), then with chunk 4's if a later one beat it
+    assert 1 <= len(written) <= 2 and written[0] <= 2 and written == sorted(set(written))
+    assert written[-1] == summary["best_eval"]["chunk"]
