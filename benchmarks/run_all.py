@@ -76,6 +76,8 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
     add("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     add("--candidates", nargs="+", default=[], metavar="LABEL=PATH",
         help="posture and following stages: policies to score beside the release, in the same call")
+    add("--brax-ppo", nargs="+", default=[], metavar="LABEL=FILE",
+        help="posture stage: Brax PPO policies that the peers stage wrote (peers/brax_ppo.policy.npz)")
     add("--broad-dir", default=None,
         help="broad stage: a folder of BROAD .hdf5 trials (Laidig et al. 2021; the stage is skipped without it)")
 

@@ -181,7 +181,8 @@ def _policies(args) -> list[str]:
 
 
 def run_posture(args, out: Path) -> None:
-    run_command(_bench("posture_trap.py", *_policies(args), "--json", out / "posture.json"), out, "posture")
+    ppo = [w for policy in args.brax_ppo for w in ("--brax-ppo", policy)]
+    run_command(_bench("posture_trap.py", *_policies(args), *ppo, "--json", out / "posture.json"), out, "posture")
 
 
 def run_following(args, out: Path) -> None:
@@ -251,8 +252,8 @@ STAGES: dict[str, Stage] = _registry(
           headline=headlines.recipe, output=recipe_name, page="recipe", opt_in=True),
     Stage("peers", "peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
           "only when named)", run_peers, peers.render_markdown, headline=headlines.peers, page="peers", opt_in=True),
-    Stage("posture", "posture_trap.py: the release (and --candidates) on high targets from the elbow-up posture and "
-          "from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, page="posture"),
+    Stage("posture", "posture_trap.py: the release (and --candidates, --brax-ppo) on high targets from the elbow-up "
+          "posture and from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, page="posture"),
     Stage("following", "following.py: the release (and --candidates) following gliding and jumping targets on MJX",
           run_following, following.render_markdown, page="posture"),
     Stage("broad", "imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,

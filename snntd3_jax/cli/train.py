@@ -15,6 +15,7 @@ import argparse
 import dataclasses
 import os
 import sys
+from concurrent.futures import Future
 from pathlib import Path
 from typing import NoReturn
 
@@ -140,12 +141,33 @@ def main(argv: list[str] | None = None) -> int:
                           triton_gemm=config.program.triton_gemm)
     except ValueError as err:
         return _error(str(err))
-    problem = size_problem(config, args)
+    problem = size_problem(config, args, start_backend())
     if problem:
         return _error(problem)
     if args.sweep is not None:
         return _sweep(config, args)
     return _train(config, args)
+
+
+def start_backend() -> Future:
+    """Starts JAX's backend (on a GPU: the driver, the context, the libraries, seconds) in a
+    thread, so that it overlaps the imports of the run's modules (MJX, flax, optax, orbax) that
+    follow on this thread; the future gives ``jax.devices()`` or the error that stopped it. The
+    XLA flags are set by then (``runtime.configure``)."""
+    import threading
+
+    import jax
+
+    started: Future = Future()
+
+    def start() -> None:
+        try:
+            started.set_result(jax.devices())
+        except Exception as err:  # reported by the main thread, in one line
+            started.set_exception(err)
+
+    threading.Thread(target=start, name="snntd3-backend-start", daemon=True).start()
+    return started
 
 
 def exit_process(code: int | None) -> NoReturn:
@@ -163,16 +185,24 @@ def exit_process(code: int | None) -> NoReturn:
     os._exit(code or 0)
 
 
-def size_problem(config: TrainConfig, args: argparse.Namespace) -> str | None:
-    """Why the run cannot fit its devices (one line), or None; known before anything compiles."""
+def size_problem(config: TrainConfig, args: argparse.Namespace, backend: Future | None = None) -> str | None:
+    """Why the run cannot start or fit its devices (one line), or None; known before anything
+    compiles. ``backend`` is ``start_backend()``'s future, if it was started."""
     import jax
 
+    from snntd3_jax.files import first_line
     from snntd3_jax.training.budget import memory_problem
     from snntd3_jax.training.sweep import SweepError, key_role, parse_sweep
 
-    available = len(jax.devices())
+    try:
+        devices = backend.result() if backend is not None else jax.devices()
+    except Exception as err:  # jax raises RuntimeError, or an AssertionError after an earlier failed start
+        platforms = os.environ.get("JAX_PLATFORMS")
+        return (f"JAX could not start its backend ({first_line(err) or type(err).__name__}"
+                f"{f'; JAX_PLATFORMS={platforms}' if platforms else ''})")
+    available = len(devices)
     if args.devices is not None and args.devices > available:
-        return f"--devices {args.devices}: only {available} {jax.devices()[0].platform} device(s) exist"
+        return f"--devices {args.devices}: only {available} {devices[0].platform} device(s) exist"
     members = 1
     if args.sweep is not None:
         try:

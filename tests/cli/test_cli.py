@@ -3,6 +3,7 @@
 import csv
 import importlib.util
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -376,3 +377,15 @@ def test_train_py_ends_its_process_without_the_interpreters_teardown():
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     # the code comes through and the output written before is flushed, but no teardown ran
     assert done.returncode == 3 and done.stdout == "the last line", (done.stdout, done.stderr)
+
+
+def test_a_backend_that_cannot_start_is_one_line_before_anything_compiles(tmp_path):
+    # no CUDA device here: the backend started in a thread during the imports fails, and main says so
+    env = {**os.environ, "JAX_PLATFORMS": "cuda"}
+    done = subprocess.run([sys.executable, "train.py", *TINY_ARGS, "--out", str(tmp_path / "run")], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300, env=env)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 2 and len(lines) == 1, done.stderr[-2000:]
+    assert lines[0].startswith("train.py: error: JAX could not start its backend") and "JAX_PLATFORMS=cuda" in lines[0]
+    assert not (tmp_path / "run" / "log.csv").exists()
+
