@@ -16,6 +16,7 @@ import itertools
 import json
 import logging
 import shutil
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -159,8 +160,13 @@ class RunCheckpoints:
         checksums) once orbax has stopped, and opens the directory afresh."""
         with contextlib.suppress(Exception):
             self.manager.close()  # waits for orbax's background writes, which may still put the step in place
-        for leftover in self.directory.glob(f"{step}.orbax-checkpoint-tmp*"):
-            shutil.rmtree(leftover, ignore_errors=True)
+        for _ in range(20):  # orbax's thread of a failed save can still be making its folder: until none comes back
+            leftovers = list(self.directory.glob(f"{step}.orbax-checkpoint-tmp*"))
+            for leftover in leftovers:
+                shutil.rmtree(leftover, ignore_errors=True)
+            time.sleep(0.05)
+            if not leftovers and not any(self.directory.glob(f"{step}.orbax-checkpoint-tmp*")):
+                break
         if not (self.step_dir(step) / checksums.MANIFEST).is_file():
             shutil.rmtree(self.step_dir(step), ignore_errors=True)
         self.manager = self._open()
