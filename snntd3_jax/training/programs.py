@@ -12,7 +12,10 @@ The placement says where the state lives:
   hyperparameters stacked), optionally one member per device of a mesh.
 
 Each program's XLA compile starts in a thread as soon as it is lowered (chunk first, the
-longest), so the next one is traced while the first compiles; XLA releases the GIL. A process
+longest), so the next one is traced while the first compiles; XLA releases the GIL. On one
+device the evaluation is traced and compiled in a background thread once the others are
+lowered (``ProgramConfig.eval_compile``, "background" by default): training starts without it,
+and the first evaluation, which comes after the first chunks, waits for it if it must. A process
 keeps what it compiled: a second ``compile_programs`` for a config that differs only in traced
 or host fields (``TrainConfig.program_identity``), the same placement and the same JAX settings
 returns the programs compiled first, with ``reused`` set (a notebook's second run, a benchmark's
@@ -22,9 +25,10 @@ second seed, the tests' many tiny runs).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Callable
 
 import jax
@@ -133,17 +137,24 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
             echo(f"loaded the compiled programs from the executable cache {cache.directory}")
             return Programs(trainer, placement, **loaded, compile_s=time.perf_counter() - start, from_cache=True)
     state = jax.eval_shape(trainer.init, key, hp)
+    background = ("evaluate",) if config.program.eval_compile == "background" else ()
     compiled, seconds = compile_concurrently({
         "chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp)),
         "evaluate": (jax.jit(_evaluation(trainer)), (state.learner.actor_params, key, hp)),
         "init": (jax.jit(trainer.init), (key, hp)),
-    })
+    }, background=background)
     if cache is not None:
-        try:
-            for name, program in compiled.items():
+        def store(name: str, program) -> None:
+            try:
                 cache.store(config, name, program)
-        except (OSError, TypeError, ValueError) as err:  # a full disk, or a backend that cannot serialise
-            echo(f"executable cache not written: {err}")
+            except (OSError, TypeError, ValueError) as err:  # a full disk, or a backend that cannot serialise
+                echo(f"executable cache: {name} not written: {err}")
+
+        for name, program in compiled.items():
+            if isinstance(program, BackgroundProgram):
+                program.on_ready = functools.partial(store, name)  # once the first call has it
+            else:
+                store(name, program)
     return Programs(trainer, placement, **compiled, compile_s=seconds)
 
 
@@ -195,18 +206,57 @@ def _evaluation(trainer: Trainer) -> Callable:
     return lambda params, key, hp: trainer.evaluate(params, key, hp)
 
 
-def compile_concurrently(programs: dict[str, tuple[Any, tuple]]) -> tuple[dict[str, Any], float]:
+def compile_concurrently(programs: dict[str, tuple[Any, tuple]], background: tuple[str, ...] = ()
+                         ) -> tuple[dict[str, Any], float]:
     """AOT-compiles ``{name: (jitted function, example args)}``; returns ({name: compiled}, seconds).
 
     Tracing and lowering (Python, holding the GIL) run in turn, in the order given; each
-    program's XLA compilation starts in a thread as soon as it is lowered.
+    program's XLA compilation starts in a thread as soon as it is lowered. The programs named in
+    ``background`` are traced, lowered and compiled in a thread of their own once the others are
+    lowered, and come back as ``BackgroundProgram``s, whose first call waits for them; the
+    seconds are those until the others are compiled.
     """
     start = time.perf_counter()
-    with ThreadPoolExecutor(len(programs)) as pool:
-        futures = {name: pool.submit(jitted.lower(*args).compile) for name, (jitted, args) in programs.items()}
+    pool = ThreadPoolExecutor(len(programs), thread_name_prefix="snntd3-compile")
+    futures = {name: pool.submit(jitted.lower(*args).compile)
+               for name, (jitted, args) in programs.items() if name not in background}
+    later = {name: pool.submit(_compile_timed, *programs[name]) for name in background}
+    try:
         compiled = {name: future.result() for name, future in futures.items()}
-    return compiled, time.perf_counter() - start
+    finally:
+        pool.shutdown(wait=False)  # the background compiles go on
+    seconds = time.perf_counter() - start
+    compiled.update({name: BackgroundProgram(future) for name, future in later.items()})
+    return {name: compiled[name] for name in programs}, seconds
 
 
-__all__ = ["DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs",
+def _compile_timed(jitted, args: tuple) -> tuple[Any, float]:
+    start = time.perf_counter()
+    return jitted.lower(*args).compile(), time.perf_counter() - start
+
+
+class BackgroundProgram:
+    """A program compiled in a background thread (``compile_concurrently``): called like the
+    compiled program, its first call waits for the compile; ``compile_s`` is how long that took
+    (None until then), ``on_ready(program)`` runs once with it (the executable cache's store)."""
+
+    def __init__(self, future: Future):
+        self.future = future
+        self.program = None
+        self.compile_s: float | None = None
+        self.on_ready: Callable[[Any], None] | None = None
+
+    @property
+    def ready(self) -> bool:
+        return self.program is not None or self.future.done()
+
+    def __call__(self, *args):
+        if self.program is None:
+            self.program, self.compile_s = self.future.result()
+            if self.on_ready is not None:
+                self.on_ready(self.program)
+        return self.program(*args)
+
+
+__all__ = ["BackgroundProgram", "DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs",
            "forget_compiled"]

@@ -34,7 +34,7 @@ from snntd3_jax.training import runtime, sharding
 from snntd3_jax.training.driver import Hook, Run, run, timed
 from snntd3_jax.training.hooks import (Background, BestPolicy, Checkpointer, CsvLog, DivergenceCheck, Evaluator,
                                        Progress, TrainingDiverged, tensorboard_writer, write_policy)
-from snntd3_jax.training.programs import DeviceMesh, OneDevice, compile_programs
+from snntd3_jax.training.programs import BackgroundProgram, DeviceMesh, OneDevice, compile_programs
 from snntd3_jax.training.trainer import make_train
 
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
@@ -72,6 +72,9 @@ class RunFiles(Hook):
             "chunks": run_.chunk,
             "env_steps": int(run_.state.env_steps),
             "compile_s": meta["compile_s"],
+            # the evaluation's compile, in a background thread (ProgramConfig.eval_compile); a
+            # first evaluation that waited for it counts the wait in eval_s
+            "eval_compile_s": getattr(run_.programs.evaluate, "compile_s", None),
             "train_s": meta["train_s"],
             "eval_s": meta.get("eval_s", 0.0),
             "wall_s": run_.wall_s(),
@@ -140,7 +143,9 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
             echo(f"resumed {run_dir} at chunk {meta['chunk']} ({int(state.env_steps):,} env steps)")
         meta["compile_s"] = meta.get("compile_s", 0.0) + programs.compile_s
         compiled = "reused the programs compiled earlier in this process" if programs.reused else \
-            f"compiled in {programs.compile_s:.1f}s"
+            f"compiled in {programs.compile_s:.1f}s" + \
+            (" (the evaluation compiles beside the first chunks)" if isinstance(programs.evaluate, BackgroundProgram)
+             and not programs.evaluate.ready else "")
         echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
              f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; {compiled} "
              f"on {mesh.devices.size} x {jax.devices()[0].device_kind}")

@@ -121,3 +121,42 @@ def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch
     runtime.set_triton_gemm(False)
     assert os.environ["XLA_FLAGS"] == "--xla_gpu_enable_triton_gemm=true"
     runtime.set_triton_gemm(True)  # the default changes nothing
+
+
+def test_the_evaluation_compiled_in_the_background_is_the_upfront_one_and_training_does_not_wait(tmp_path):
+    import threading
+
+    from tests.helpers import tiny_config
+
+    from snntd3_jax.training.exec_cache import ExecutableCache
+    from snntd3_jax.training.programs import BackgroundProgram, OneDevice, compile_programs, forget_compiled
+    from snntd3_jax.training.trainer import make_train
+
+    forget_compiled()
+    outputs, gate = {}, threading.Event()
+    for mode in ("upfront", "background"):
+        config = tiny_config(eval_compile=mode, seed=4)
+        trainer = make_train(config)
+        key, hp = jax.random.PRNGKey(4), config.hyperparams()
+        if mode == "background":  # hold the evaluation's trace until the chunk has run: it must not be needed first
+            real_evaluate = trainer.evaluate
+
+            def held_evaluate(*args, **kwargs):
+                assert gate.wait(120)
+                return real_evaluate(*args, **kwargs)
+
+            object.__setattr__(trainer, "evaluate", held_evaluate)
+        cache = ExecutableCache(tmp_path / mode)
+        programs = compile_programs(trainer, OneDevice(), key=key, hp=hp, cache=cache, echo=lambda _: None)
+        assert isinstance(programs.evaluate, BackgroundProgram) == (mode == "background")
+        state, _ = programs.chunk(programs.init(key, hp), hp)  # the chunk runs with the evaluation not compiled
+        if mode == "background":
+            assert not programs.evaluate.ready and programs.evaluate.compile_s is None
+            assert cache.load(config, "evaluate") is None  # stored once it exists
+            gate.set()
+        outputs[mode] = programs.evaluate(state.learner.actor_params, jax.random.PRNGKey(9), hp)
+        if mode == "background":
+            assert programs.evaluate.compile_s > 0 and cache.load(config, "evaluate") is not None
+    forget_compiled()
+    for a, b in zip(jax.tree.leaves(outputs["upfront"]), jax.tree.leaves(outputs["background"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
