@@ -90,7 +90,7 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     s = json.loads(summary_path.read_text())
     first = s.get("first_success")
     row.update(compile_s=s["compile_s"], train_s=s["train_s"], eval_s=s["eval_s"], run_wall_s=s["wall_s"],
-               **{name: s[name] for name in ("setup_s", "init_s", "write_s") if name in s},
+               **{name: s[name] for name in ("setup_s", "init_s", "write_s", "eval_compile_s") if name in s},
                env_steps=s["env_steps"], device=s["device"], last_eval=s["last_eval"],
                # outside the run: imports, the device's start and the checks before it; the plot and exit after
                **({"before_run_s": s["started_unix"] - launched, "after_run_s": exited - s["ended_unix"]}
