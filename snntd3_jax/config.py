@@ -301,7 +301,7 @@ class ProgramConfig(Section):
     matmul precisions (to rounding) and the chunk and evaluation sizes."""
 
     CHOICES = {"matmul_precision": MATMUL_PRECISIONS, "network_precision": NETWORK_PRECISIONS,
-               "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES, "eval_compile": ("background", "upfront")}
+               "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES, "eval_compile": ("auto", "background", "upfront")}
     POSITIVE = ("iters_per_chunk", "eval_episodes")
 
     iters_per_chunk: int = 100
@@ -323,10 +323,12 @@ class ProgramConfig(Section):
     """The SNN's T-timestep loop: 'unroll' (a traced copy per timestep) or 'scan' (one body)."""
     share_env_step: bool = False
     """Trace the env's step and reset once, as jitted calls shared by init, chunk and evaluation."""
-    eval_compile: str = "background"
+    eval_compile: str = "auto"
     """When the evaluation program compiles (one device): 'background', in a thread while the
     first chunks train (its first call waits for it if it must; compile_s then counts init and
-    chunk alone), or 'upfront', with the others before the first chunk."""
+    chunk alone); 'upfront', with the others before the first chunk; 'auto' (the default),
+    background on a GPU, where the chunks run on the device beside the host's compile, and
+    upfront on a CPU, where both would share the same cores."""
 
 
 @dataclasses.dataclass(frozen=True)

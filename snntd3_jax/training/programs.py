@@ -13,10 +13,11 @@ The placement says where the state lives:
 
 Each program's XLA compile starts in a thread as soon as it is lowered (chunk first, the
 longest), so the next one is traced while the first compiles; XLA releases the GIL. On one
-device the evaluation is traced and compiled in a background thread once the others are
-lowered (``ProgramConfig.eval_compile``, "background" by default): training starts without it,
-and the first evaluation, which comes after the first chunks, waits for it if it must. A process
-keeps what it compiled: a second ``compile_programs`` for a config that differs only in traced
+device with an accelerator the evaluation is traced and compiled in a background thread once
+the others are lowered (``ProgramConfig.eval_compile``, "auto"): training starts without it,
+and the first evaluation, which comes after the first chunks, waits for it if it must. On a
+CPU it compiles with the others, since a background compile would take the cores that train.
+A process keeps what it compiled: a second ``compile_programs`` for a config that differs only in traced
 or host fields (``TrainConfig.program_identity``), the same placement and the same JAX settings
 returns the programs compiled first, with ``reused`` set (a notebook's second run, a benchmark's
 second seed, the tests' many tiny runs).
@@ -137,7 +138,7 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
             echo(f"loaded the compiled programs from the executable cache {cache.directory}")
             return Programs(trainer, placement, **loaded, compile_s=time.perf_counter() - start, from_cache=True)
     state = jax.eval_shape(trainer.init, key, hp)
-    background = ("evaluate",) if config.program.eval_compile == "background" else ()
+    background = ("evaluate",) if in_background(config.program.eval_compile) else ()
     compiled, seconds = compile_concurrently({
         "chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp)),
         "evaluate": (jax.jit(_evaluation(trainer)), (state.learner.actor_params, key, hp)),
@@ -204,6 +205,11 @@ def _members(trainer, placement: SweepMembers, keys, hp) -> Programs:
 def _evaluation(trainer: Trainer) -> Callable:
     """``evaluate(actor_params, key, hp)``: the trainer's evaluation on its default episodes."""
     return lambda params, key, hp: trainer.evaluate(params, key, hp)
+
+
+def in_background(eval_compile: str) -> bool:
+    """Whether ``ProgramConfig.eval_compile`` compiles the evaluation in the background here."""
+    return eval_compile == "background" or (eval_compile == "auto" and jax.default_backend() != "cpu")
 
 
 def compile_concurrently(programs: dict[str, tuple[Any, tuple]], background: tuple[str, ...] = ()

@@ -48,24 +48,23 @@ def evaluated_chunks(run_dir):
 def test_evaluations_wait_for_the_training_episodes_to_hold_the_gate(tmp_path):
     import csv
 
-    # training episodes that never hold (a radius of a micrometre): only the last chunk is evaluated
-    never = tiny_config(success_radius=1e-6, stop_success=0.9, eval_every=1, eval_gate=0.5)
-    summary = run_training(never, tmp_path / "never", echo=lambda s: None)
-    assert evaluated_chunks(tmp_path / "never") == [summary["chunks"]] == [never.total_chunks]
-    # without the gate every chunk is evaluated
-    ungated = run_training(never.replace(eval_gate=0.0), tmp_path / "ungated", echo=lambda s: None)
-    assert evaluated_chunks(tmp_path / "ungated") == list(range(1, ungated["chunks"] + 1))
-    # episodes longer than a hold within a 1 m radius: the early ones (staggered starts) end
-    # before a hold can, the later ones hold; the first chunk whose held rate reaches the gate
-    # opens it, is evaluated and stops the run
+    # episodes longer than a hold within a 1 m radius: the first ones (staggered starts) end before
+    # a hold can, later ones hold; one compiled program serves every run below (run fields differ)
+    config = tiny_config(success_radius=1.0, episode_length=60, iters_per_chunk=30, stop_success=0.9, eval_every=1,
+                         eval_gate=0.5, total_steps=16 + 4 * 30 * 8)
     lines = []
-    held = tiny_config(success_radius=1.0, episode_length=60, iters_per_chunk=30, stop_success=0.9, eval_every=1,
-                       eval_gate=0.5, total_steps=16 + 4 * 30 * 8)
-    summary = run_training(held, tmp_path / "held", echo=lines.append)
+    summary = run_training(config, tmp_path / "held", echo=lines.append)
     with open(tmp_path / "held" / "log.csv") as f:
         rows = list(csv.DictReader(f))
     opened = next(int(r["chunk"]) for r in rows if int(r["episodes"]) > 0 and float(r["held_rate"]) >= 0.5)
     assert opened > 1 and any(int(r["episodes"]) > 0 for r in rows[:opened - 1])  # episodes ended before it, unheld
+    # the first chunk whose training episodes held the gate opens it, is evaluated and stops the run
     assert evaluated_chunks(tmp_path / "held") == [opened] == [summary["first_success"]["chunk"]]
-    assert summary["chunks"] == opened < held.total_chunks
+    assert summary["chunks"] == opened < config.total_chunks
     assert sum("evaluating from here on" in line for line in lines) == 1
+    # a run that ends before that chunk is evaluated only at its end; without the gate, at every chunk
+    short = config.replace(total_steps=16 + 4 * 30 * (opened - 1))
+    run_training(short, tmp_path / "short", echo=lambda s: None)
+    assert evaluated_chunks(tmp_path / "short") == [opened - 1]
+    run_training(short.replace(eval_gate=0.0), tmp_path / "ungated", echo=lambda s: None)
+    assert evaluated_chunks(tmp_path / "ungated") == list(range(1, opened))

@@ -160,3 +160,12 @@ def test_the_evaluation_compiled_in_the_background_is_the_upfront_one_and_traini
     forget_compiled()
     for a, b in zip(jax.tree.leaves(outputs["upfront"]), jax.tree.leaves(outputs["background"])):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_auto_compiles_the_evaluation_upfront_on_a_cpu_and_in_the_background_elsewhere(monkeypatch):
+    from snntd3_jax.training import programs
+
+    assert jax.default_backend() == "cpu" and not programs.in_background("auto")
+    assert programs.in_background("background") and not programs.in_background("upfront")
+    monkeypatch.setattr(programs.jax, "default_backend", lambda: "gpu")
+    assert programs.in_background("auto") and not programs.in_background("upfront")
