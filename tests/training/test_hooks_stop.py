@@ -62,9 +62,10 @@ def test_evaluations_wait_for_the_training_episodes_to_hold_the_gate(tmp_path):
     assert evaluated_chunks(tmp_path / "held") == [opened] == [summary["first_success"]["chunk"]]
     assert summary["chunks"] == opened < config.total_chunks
     assert sum("evaluating from here on" in line for line in lines) == 1
-    # a run that ends before that chunk is evaluated only at its end; without the gate, at every chunk
-    short = config.replace(total_steps=16 + 4 * 30 * (opened - 1))
+    # a run that ends before that chunk is evaluated only at its end; without the gate its first
+    # chunk is evaluated, and since the evaluation's own full episodes all hold, that stops it there
+    short = config.replace(total_steps=4 * 30 * (opened - 1))  # (opened - 1) whole chunks
     run_training(short, tmp_path / "short", echo=lambda s: None)
     assert evaluated_chunks(tmp_path / "short") == [opened - 1]
-    run_training(short.replace(eval_gate=0.0), tmp_path / "ungated", echo=lambda s: None)
-    assert evaluated_chunks(tmp_path / "ungated") == list(range(1, opened))
+    ungated = run_training(short.replace(eval_gate=0.0), tmp_path / "ungated", echo=lambda s: None)
+    assert evaluated_chunks(tmp_path / "ungated") == [1] and ungated["first_success"]["chunk"] == 1
