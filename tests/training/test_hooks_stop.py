@@ -16,11 +16,15 @@ def test_the_lower_of_evaluation_and_confirmation_decides():
     assert confirmed_score({**first, "confirm": {"reached_rate": 0.99, "held_rate": 0.99}}) == 0.96
 
 
+# a 1 m success radius and episodes longer than a hold (60 steps, chunks of 30): every episode
+# that runs its length holds; one compiled program serves every test here (the rest are run fields)
+HELD = dict(success_radius=1.0, episode_length=60, iters_per_chunk=30, eval_every=1)
+
+
 def test_a_confirmed_success_stops_the_run_after_two_evaluations(tmp_path):
-    # a 1 m success radius and episodes longer than a hold: every episode reaches and holds, so
-    # the first evaluation and its confirmation both succeed and the run stops there
-    config = tiny_config(success_radius=1.0, episode_length=60, stop_success=0.9, stop_confirm=True, eval_every=1,
-                         total_steps=16 + 4 * 4 * 6)
+    # every evaluation episode reaches and holds, so the first evaluation and its confirmation
+    # both succeed and the run stops there
+    config = tiny_config(**HELD, stop_success=0.9, stop_confirm=True, total_steps=4 * 30 * 6)
     lines = []
     summary = run_training(config, tmp_path / "run", echo=lines.append)
     assert summary["chunks"] == 1 and summary["first_success"]["chunk"] == 1
@@ -33,7 +37,7 @@ def test_a_confirmed_success_stops_the_run_after_two_evaluations(tmp_path):
 
 
 def test_without_the_option_no_confirmation_runs(tmp_path):
-    config = tiny_config(success_radius=1.0, episode_length=60, stop_success=0.9, eval_every=1, total_steps=16 + 4 * 4 * 6)
+    config = tiny_config(**HELD, stop_success=0.9, total_steps=4 * 30 * 6)
     summary = run_training(config, tmp_path / "run", echo=lambda s: None)
     assert summary["chunks"] == 1 and "confirm" not in summary["first_success"]
 
@@ -48,10 +52,8 @@ def evaluated_chunks(run_dir):
 def test_evaluations_wait_for_the_training_episodes_to_hold_the_gate(tmp_path):
     import csv
 
-    # episodes longer than a hold within a 1 m radius: the first ones (staggered starts) end before
-    # a hold can, later ones hold; one compiled program serves every run below (run fields differ)
-    config = tiny_config(success_radius=1.0, episode_length=60, iters_per_chunk=30, stop_success=0.9, eval_every=1,
-                         eval_gate=0.5, total_steps=16 + 4 * 30 * 8)
+    # the first training episodes (staggered starts) end before a hold can, later ones hold
+    config = tiny_config(**HELD, stop_success=0.9, eval_gate=0.5, total_steps=4 * 30 * 8)
     lines = []
     summary = run_training(config, tmp_path / "held", echo=lines.append)
     with open(tmp_path / "held" / "log.csv") as f:
