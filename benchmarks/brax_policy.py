@@ -22,33 +22,22 @@ import numpy as np
 FORMAT = "snntd3_jax brax ppo policy 1"
 
 
-def _path_name(path) -> str:
+def _flat(tree) -> dict[str, Any]:
+    """The leaves of ``tree`` by their tree path (``jax.tree_util.keystr``), in the tree's order."""
     import jax
 
-    return jax.tree_util.keystr(path)
-
-
-def _flat(tree) -> dict[str, np.ndarray]:
-    import jax
-
-    leaves = jax.tree_util.tree_flatten_with_path(tree)[0]
-    return {_path_name(path): np.asarray(leaf) for path, leaf in leaves}
-
-
-def _networks(observation_size: int, action_size: int):
-    from brax.training.acme import running_statistics
-    from brax.training.agents.ppo import networks as ppo_networks
-
-    return ppo_networks.make_ppo_networks(observation_size, action_size,
-                                          preprocess_observations_fn=running_statistics.normalize)
+    return {jax.tree_util.keystr(path): leaf for path, leaf in jax.tree_util.tree_flatten_with_path(tree)[0]}
 
 
 def _template(observation_size: int, action_size: int):
+    """PPO's networks of the default sizes and a ``(normalizer, policy, value)`` of their shapes."""
     import jax
     import jax.numpy as jnp
     from brax.training.acme import running_statistics, specs
+    from brax.training.agents.ppo import networks as ppo_networks
 
-    networks = _networks(observation_size, action_size)
+    networks = ppo_networks.make_ppo_networks(observation_size, action_size,
+                                              preprocess_observations_fn=running_statistics.normalize)
     key = jax.random.PRNGKey(0)
     normalizer = running_statistics.init_state(specs.Array((observation_size,), jnp.dtype("float32")))
     return networks, (normalizer, networks.policy_network.init(key), networks.value_network.init(key))
@@ -58,7 +47,7 @@ def save_ppo_policy(path: Path, params, observation_size: int, action_size: int,
     """Writes ``params`` (PPO's ``(normalizer, policy, value)``) to ``path`` (.npz) and ``path.json``."""
     path = Path(path)
     _, template = _template(observation_size, action_size)
-    arrays = _flat(params)
+    arrays = {name: np.asarray(leaf) for name, leaf in _flat(params).items()}
     if sorted(arrays) != sorted(_flat(template)):
         raise ValueError("these parameters are not those of make_ppo_networks' default sizes")
     with open(path, "wb") as f:
@@ -82,12 +71,12 @@ def load_ppo_policy(path: Path) -> Callable[[np.ndarray], np.ndarray]:
     networks, template = _template(int(meta["observation_size"]), int(meta["action_size"]))
     with np.load(path, allow_pickle=False) as stored:
         arrays = {name: stored[name] for name in stored.files}
-    leaves = jax.tree_util.tree_flatten_with_path(template)[0]
-    missing = [name for name in (_path_name(p) for p, _ in leaves) if name not in arrays]
+    leaves = _flat(template)
+    missing = [name for name in leaves if name not in arrays]
     if missing or len(arrays) != len(leaves):
         raise ValueError(f"{path}: the arrays are not those of PPO's networks (missing {missing[:3]})")
-    filled = [jnp.asarray(arrays[_path_name(p)], leaf.dtype) if hasattr(leaf, "dtype") else type(leaf)(arrays[_path_name(p)])
-              for p, leaf in leaves]  # a Python scalar (the normaliser's std_eps) stays one
+    filled = [jnp.asarray(arrays[name], leaf.dtype) if hasattr(leaf, "dtype") else type(leaf)(arrays[name])
+              for name, leaf in leaves.items()]  # a Python scalar (the normaliser's std_eps) stays one
     params = jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(template), filled)
     from brax.training.agents.ppo import networks as ppo_networks
 

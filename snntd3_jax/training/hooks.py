@@ -28,7 +28,7 @@ from typing import Any, Callable
 
 import jax
 
-from snntd3_jax.config import TrainConfig
+from snntd3_jax.config import RunConfig, TrainConfig
 from snntd3_jax.checkpoints import RunCheckpoints
 from snntd3_jax.files import WriteFailed, first_line, jsonable, write_text_atomic
 from snntd3_jax.policy.files import export_policy
@@ -132,6 +132,14 @@ def write_policy(policy_dir: Path, config: TrainConfig, actor_params, info: dict
         raise WriteFailed(f"cannot write the policy {policy_dir}: {first_line(err)}; the previous one is kept") from None
 
 
+def checkpoint_due(cfg: RunConfig, chunk: int, last_s: float) -> bool:
+    """Whether the checkpoints' schedule (``RunConfig.checkpoint_every`` chunks or
+    ``checkpoint_every_s`` seconds since ``last_s``, a ``perf_counter`` time) falls after ``chunk``."""
+    by_chunks = cfg.checkpoint_every and chunk % cfg.checkpoint_every == 0
+    by_time = cfg.checkpoint_every_s and time.perf_counter() - last_s >= cfg.checkpoint_every_s
+    return bool(by_chunks or by_time)
+
+
 class BestPolicy(Hook):
     """Keeps the actor of the best evaluation so far in ``policy_dir``.
 
@@ -156,10 +164,7 @@ class BestPolicy(Hook):
         best = self.pending[0] if self.pending is not None else run.meta.get("best_eval")
         if record is not None and (best is None or score(record) > score(best)):
             self.pending = (record, jax.tree.map(lambda x: x.copy(), run.state.learner.actor_params))
-        cfg = run.config.run
-        by_chunks = cfg.checkpoint_every and report.chunk % cfg.checkpoint_every == 0
-        by_time = cfg.checkpoint_every_s and time.perf_counter() - self.written_at >= cfg.checkpoint_every_s
-        if self.pending is not None and (by_chunks or by_time):
+        if self.pending is not None and checkpoint_due(run.config.run, report.chunk, self.written_at):
             self.write(run)
 
     def write(self, run: Run) -> None:
@@ -373,10 +378,7 @@ class Checkpointer(Hook):
         self.saved_chunk = run.chunk
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
-        cfg = run.config.run
-        by_chunks = cfg.checkpoint_every and report.chunk % cfg.checkpoint_every == 0
-        by_time = cfg.checkpoint_every_s and time.perf_counter() - self.saved_at >= cfg.checkpoint_every_s
-        if by_chunks or by_time or report.final:
+        if checkpoint_due(run.config.run, report.chunk, self.saved_at) or report.final:
             with timed(run.phases, "write_s"):
                 self._save(run)
 
