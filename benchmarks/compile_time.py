@@ -59,6 +59,7 @@ LEVERS = {
     "autotune_0": ("--xla_gpu_autotune_level=0", {}),
     "autotune_1": ("--xla_gpu_autotune_level=1", {}),
     "no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {}),
+    "triton_gemm": ("", {"triton_gemm": True}),  # XLA's Triton GEMMs on, against the defaults' off
     "autotune_1_no_triton_gemm": ("--xla_gpu_autotune_level=1 --xla_gpu_enable_triton_gemm=false", {}),
     "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
     # the networks' matmuls in TF32 (the physics stays float32), with and without Triton GEMMs
@@ -162,8 +163,9 @@ def worker(args: argparse.Namespace) -> dict:
     from snntd3_jax.training.programs import PROGRAMS, OneDevice, compile_programs
     from snntd3_jax.training.trainer import make_train
 
-    runtime.configure("highest", compilation_cache=args.cache_dir)
     config = TrainConfig.of(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})
+    # as train.py configures a run of this config (a lever's own XLA flags win over triton_gemm)
+    runtime.configure_for(config.program, compilation_cache=args.cache_dir)
     hp, key = config.hyperparams(), jax.random.PRNGKey(0)
     trainer = make_train(config)
     events = CompileEvents()

@@ -79,7 +79,7 @@ def main() -> None:
     parser.add_argument("--no-compile-cache", action="store_true", help="cold compiles (no persistent cache)")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
-    runtime.configure("highest", compilation_cache=not args.no_compile_cache)
+    runtime.configure_for(TrainConfig().program, compilation_cache=not args.no_compile_cache)  # as train.py
 
     configs = [TrainConfig.of(actor=actor, num_envs=n, iters_per_chunk=args.iters_per_chunk, warmup_steps=0)
                for actor in args.actors for n in args.envs]

@@ -137,8 +137,7 @@ def main(argv: list[str] | None = None) -> int:
 
     sharding.initialize_distributed()  # a no-op unless a multi-host launch is detected
     try:
-        runtime.configure(config.program.matmul_precision, compilation_cache=not args.no_compile_cache,
-                          triton_gemm=config.program.triton_gemm)
+        runtime.configure_for(config.program, compilation_cache=not args.no_compile_cache)
     except ValueError as err:
         return _error(str(err))
     problem = size_problem(config, args, start_backend())

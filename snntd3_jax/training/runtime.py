@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import jax
+
+if TYPE_CHECKING:
+    from snntd3_jax.config import ProgramConfig
 
 
 def default_cache_dir() -> Path:
@@ -62,3 +66,10 @@ def configure(matmul_precision: str = "highest", compilation_cache: bool | str |
             jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
         except OSError:
             pass  # a read-only home: run without the cache
+
+
+def configure_for(program: ProgramConfig, compilation_cache: bool | str | Path = True) -> None:
+    """``configure`` as a run of a config with this ``ProgramConfig`` needs it: its matmul
+    precision and its Triton GEMMs setting, before JAX starts its backend. train.py and the
+    benchmarks that compile its programs share it, so that they compile the same programs."""
+    configure(program.matmul_precision, compilation_cache=compilation_cache, triton_gemm=program.triton_gemm)

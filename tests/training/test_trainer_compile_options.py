@@ -123,6 +123,27 @@ def test_triton_gemm_off_sets_the_xla_flag_before_the_backend_starts(monkeypatch
     runtime.set_triton_gemm(True)  # the default changes nothing
 
 
+def test_configure_for_a_config_sets_its_precision_and_triton_gemms_as_train_py_does():
+    """The benchmarks that compile train.py's programs configure the process through the same
+    call: the defaults turn Triton GEMMs off, a config with them on leaves XLA's flags alone."""
+    import os
+    import subprocess
+    import sys
+
+    from snntd3_jax.training import runtime
+
+    code = ("import os, jax; from snntd3_jax.config import TrainConfig; from snntd3_jax.training import runtime; "
+            "runtime.configure_for(TrainConfig.of(**{OVERRIDES}).program, compilation_cache=False); jax.devices(); "
+            "print(os.environ.get('XLA_FLAGS', '-'), jax.config.jax_default_matmul_precision)")
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    for overrides, flags, precision in (({}, runtime.TRITON_GEMM_OFF, "highest"),
+                                        ({"triton_gemm": True, "matmul_precision": "high"}, "-", "high")):
+        done = subprocess.run([sys.executable, "-c", code.replace("{OVERRIDES}", repr(overrides))], env=env,
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.split() == [flags, precision]
+
+
 def test_the_evaluation_compiled_in_the_background_is_the_upfront_one_and_training_does_not_wait(tmp_path):
     import threading
 
