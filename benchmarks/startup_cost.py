@@ -44,6 +44,13 @@ PROBES = {
     "train.py's modules, backend in a thread": (
         "import threading, jax; t = threading.Thread(target=jax.devices); t.start(); "
         "import snntd3_jax.cli.train, snntd3_jax.training.run_dir; t.join()"),
+    # and with the device's first compiled computation, in turn and in the thread (train.py's start_backend)
+    "train.py's modules, backend, first op": (
+        "import snntd3_jax.cli.train, snntd3_jax.training.run_dir, jax; "
+        "jax.block_until_ready(jax.jit(lambda x: x + 1)(jax.device_put(0.0)))"),
+    "train.py's modules, backend and first op in a thread": (
+        "import threading, jax; t = threading.Thread(target=lambda: jax.block_until_ready(jax.jit(lambda x: x + 1)"
+        "(jax.device_put(0.0)))); t.start(); import snntd3_jax.cli.train, snntd3_jax.training.run_dir; t.join()"),
 }
 HELP = "train.py --help"  # the script itself, its imports and argparse, then exit
 

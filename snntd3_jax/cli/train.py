@@ -151,8 +151,10 @@ def main(argv: list[str] | None = None) -> int:
 def start_backend() -> Future:
     """Starts JAX's backend (on a GPU: the driver, the context, the libraries, seconds) in a
     thread, so that it overlaps the imports of the run's modules (MJX, flax, optax, orbax) that
-    follow on this thread; the future gives ``jax.devices()`` or the error that stopped it. The
-    XLA flags are set by then (``runtime.configure``)."""
+    follow on this thread, and runs one tiny compiled computation there, so that the device's
+    first program (its memory pool, XLA's compiler pipeline) is not the run's; the future gives
+    ``jax.devices()`` or the error that stopped either. The XLA flags are set by then
+    (``runtime.configure``)."""
     import threading
 
     import jax
@@ -161,7 +163,9 @@ def start_backend() -> Future:
 
     def start() -> None:
         try:
-            started.set_result(jax.devices())
+            devices = jax.devices()
+            jax.block_until_ready(jax.jit(lambda x: x + 1)(jax.device_put(0.0, devices[0])))
+            started.set_result(devices)
         except Exception as err:  # reported by the main thread, in one line
             started.set_exception(err)
 

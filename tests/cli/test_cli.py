@@ -389,3 +389,11 @@ def test_a_backend_that_cannot_start_is_one_line_before_anything_compiles(tmp_pa
     assert lines[0].startswith("train.py: error: JAX could not start its backend") and "JAX_PLATFORMS=cuda" in lines[0]
     assert not (tmp_path / "run" / "log.csv").exists()
 
+
+
+def test_the_backend_thread_gives_the_devices_after_a_first_computation_on_them():
+    import jax
+
+    from snntd3_jax.cli.train import start_backend
+
+    assert start_backend().result(timeout=120) == jax.devices()
