@@ -164,7 +164,7 @@ def start_backend() -> Future:
     def start() -> None:
         try:
             devices = jax.devices()
-            jax.block_until_ready(jax.jit(lambda x: x + 1)(jax.device_put(0.0, devices[0])))
+            jax.block_until_ready(jax.jit(lambda x: x + 1)(jax.device_put(0.0, jax.local_devices()[0])))
             started.set_result(devices)
         except Exception as err:  # reported by the main thread, in one line
             started.set_exception(err)
