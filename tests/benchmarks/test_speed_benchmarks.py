@@ -25,7 +25,7 @@ def test_levers_and_variants_become_flags_and_typed_overrides():
     assert scan["delay_loop"] == scan["time_loop"] == "scan" and scan["num_envs"] == 4
     from snntd3_jax.config import TrainConfig
 
-    for name, (_, lever) in compile_time.LEVERS.items():  # every lever's overrides make a valid config
+    for _, lever in compile_time.LEVERS.values():  # every lever's overrides make a valid config
         TrainConfig.of(**lever)
     assert TrainConfig.of(**compile_time.LEVERS["triton_gemm"][1]).program.triton_gemm != TrainConfig().program.triton_gemm
     with pytest.raises(SystemExit, match="bad config override"):

@@ -390,7 +390,6 @@ def test_a_backend_that_cannot_start_is_one_line_before_anything_compiles(tmp_pa
     assert not (tmp_path / "run" / "log.csv").exists()
 
 
-
 def test_the_backend_thread_gives_the_devices_after_a_first_computation_on_them():
     import jax
 
