@@ -72,6 +72,8 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
         help="peers stage: the Brax contenders' jax_default_matmul_precision (ours follow their config)")
     add("--peers-triton-gemm", default="true", choices=("true", "false"),
         help="peers stage: XLA's Triton GEMMs for the Brax contenders")
+    add("--peers-eval-interval-s", type=float, default=15.0,
+        help="peers stage: the wall-clock grid on which every contender is scored (a finer grid resolves shorter races)")
     add("--peers-sweep", action="store_true", help="peers stage: sweep the Brax contenders first")
     add("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     add("--candidates", nargs="+", default=[], metavar="LABEL=PATH",

@@ -153,7 +153,7 @@ def run_scan(args, out: Path) -> None:
 def run_peers(args, out: Path) -> None:
     run_command(_bench("peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
                        "--matmul-precision", args.peers_matmul_precision, "--peer-triton-gemm", args.peers_triton_gemm,
-                       *(["--sweep"] if args.peers_sweep else []),
+                       "--eval-interval-s", args.peers_eval_interval_s, *(["--sweep"] if args.peers_sweep else []),
                        *([f"--ours-options={args.peers_ours_options}"] if args.peers_ours_options else []),
                        "--json", out / "peers.json", "--plot", out / "peers.png"), out, "peers")
 

@@ -399,6 +399,18 @@ def test_new_stages_run_their_scripts_with_the_documented_options(tmp_path, monk
     assert c_name == "classic_step" and c_cmd[2:] == ["--json", str(tmp_path / "classic_step.json")]
 
 
+def test_peers_stage_passes_its_levers_and_scoring_grid(tmp_path, monkeypatch):
+    argv = ("--peers-contenders", "snn", "brax_ppo", "--peers-budget-s", "90", "--peers-matmul-precision", "default",
+            "--peers-triton-gemm", "false", "--peers-eval-interval-s", "5")
+    ((name, cmd),) = _stage_commands(tmp_path, monkeypatch, "peers", argv=argv)
+    assert name == "peers" and cmd[1].endswith("benchmarks/peers.py")
+    flags = dict(zip(cmd[2:], cmd[3:]))
+    assert (flags["--budget-s"], flags["--matmul-precision"], flags["--peer-triton-gemm"]) == ("90.0", "default", "false")
+    assert flags["--eval-interval-s"] == "5.0"
+    ((_, default),) = _stage_commands(tmp_path, monkeypatch, "peers")
+    assert dict(zip(default[2:], default[3:]))["--eval-interval-s"] == "15.0"  # peers.py's own default grid
+
+
 def test_recipe_table_and_headline_carry_the_stored_numbers(stored):
     data = stored["recipe"]
     text = report.render_block("recipe", data)
