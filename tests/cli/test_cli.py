@@ -85,6 +85,25 @@ def test_evaluate_from_wide_start_poses(trained_run, tmp_path):
     assert refused.returncode == 2 and "Traceback" not in refused.stderr
 
 
+def test_target_actor_scores_both_actors_of_each_checkpoint_on_the_same_targets(trained_run, tmp_path, capsys):
+    from benchmarks import target_actor
+
+    out, _ = trained_run
+    report = target_actor.compare(out, episodes=4, seed=5)
+    assert [(r["step"], r["actor"]) for r in report["rows"]] == [(s, a) for s in (1, 2, 3) for a in ("online", "target")]
+    assert [r["env_steps"] for r in report["rows"][::2]] == [16, 32, 48]  # each checkpoint's own state
+    online, target = report["rows"][-2:]
+    # the target actor lags the online one (tau 0.005), so the same targets end at other distances
+    assert online["final_distance_mm_median"] != target["final_distance_mm_median"]
+    again = target_actor.compare(out, episodes=4, seed=5, steps=[3])["rows"]
+    assert again == [online, target]  # one key: the same targets and start poses each time
+    with pytest.raises(SystemExit, match="no checkpoint step"):
+        target_actor.compare(out, episodes=4, seed=5, steps=[9])
+    with pytest.raises(SystemExit):
+        target_actor.main(["--run", str(tmp_path)])  # no checkpoints there: a usage error
+    assert "is not a run directory" in capsys.readouterr().err
+
+
 def test_a_run_directory_with_a_run_is_kept_unless_overwrite(trained_run, tmp_path):
     out, _ = trained_run
     before = (out / "log.csv").read_bytes()
