@@ -141,7 +141,7 @@ class RunCheckpoints:
                 step,
                 args=ocp.args.Composite(
                     state=ocp.args.StandardSave(_flatten(state)),
-                    actor=ocp.args.StandardSave(state.learner.actor_params),
+                    actor=ocp.args.StandardSave(state.learner.actor(config.run.eval_actor if config is not None else "online")),
                     meta=ocp.args.JsonSave({**meta, CHECKSUMS_KEY: checksums.MANIFEST,
                                             **({CONFIG_KEY: config.to_dict()} if config is not None else {})}),
                 ),

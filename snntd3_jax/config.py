@@ -54,6 +54,7 @@ from flax import struct
 
 LOOP_MODES = ("unroll", "scan")
 ACTORS = ("snn", "mlp")
+EVAL_ACTORS = ("online", "target")  # which of TD3's actors a run scores and writes
 RESETS = ("zero", "subtract")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
 TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
@@ -340,6 +341,7 @@ class RunConfig(Section):
     NON_NEGATIVE = ("seed", "eval_every", "stop_success", "eval_gate", "checkpoint_every", "checkpoint_every_s",
                     "time_budget_s")
     AT_MOST = {"stop_success": 1.0, "eval_gate": 1.0}
+    CHOICES = {"eval_actor": EVAL_ACTORS}
 
     seed: int = 0
     """Seed of the run (parameters, envs, exploration, replay sampling)."""
@@ -360,6 +362,11 @@ class RunConfig(Section):
     chunk's evaluation always runs. The training episodes' held rate is known every chunk at
     no cost and runs a little below the evaluation's, so this skips the evaluations that
     could not stop the run."""
+    eval_actor: str = "online"
+    """The actor that the evaluations score and that policy/, policy_best/ and each checkpoint's
+    actor hold: 'online' (the actor the updates train) or 'target' (TD3's target actor, the
+    Polyak average of it, tau per actor update, that the critics' targets use). The online
+    actor always acts in training."""
     checkpoint_every: int = 0
     """Chunks between checkpoints (0: by time alone, see checkpoint_every_s; the last one is always written)."""
     checkpoint_every_s: float = 60.0

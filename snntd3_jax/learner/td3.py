@@ -42,6 +42,13 @@ class LearnerState:
     critic_opt_state: optax.OptState
     critic_updates: jax.Array  # () int32
 
+    def actor(self, which: str = "online") -> dict:
+        """The parameters of the online actor, or of the target actor for ``which="target"``
+        (``RunConfig.eval_actor``)."""
+        if which not in ("online", "target"):
+            raise ValueError(f"which must be 'online' or 'target', got {which!r}")
+        return self.target_actor_params if which == "target" else self.actor_params
+
 
 @struct.dataclass
 class UpdateInfo:

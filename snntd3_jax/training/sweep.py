@@ -148,7 +148,7 @@ class MemberEvaluator(Hook):
             return
         keys = jax.vmap(jax.random.fold_in, (0, None))(self.eval_keys, report.chunk)
         with timed(run_.meta, "eval_s"):
-            self.last = jax.device_get(run_.programs.evaluate(run_.state.learner.actor_params, keys, run_.hp))
+            self.last = jax.device_get(run_.programs.evaluate(run_.state.learner.actor(cfg.eval_actor), keys, run_.hp))
         report.evaluation = {"members": self.last}
 
 
@@ -270,7 +270,7 @@ def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], 
     echo(summary_table(rows, [k for k in sweep if k != "seed"]))
     best_row, best_config, best_learner = max(
         results, key=lambda r: (r[0]["finite"], min(r[0]["reached_rate"], r[0]["held_rate"]), -r[0]["final_distance_mm_median"]))
-    export_policy(out_dir / "best", best_config, best_learner.actor_params, info={"sweep_row": best_row})
+    export_policy(out_dir / "best", best_config, best_learner.actor(best_config.run.eval_actor), info={"sweep_row": best_row})
     write_text_atomic(out_dir / "sweep.json", json.dumps({"sweep": sweep, "rows": rows, "best": best_row}, indent=2) + "\n")
     _plot(rows, sweep, out_dir / "sweep.png")
     echo(f"best member {best_row}: policy in {out_dir / 'best'}")
