@@ -28,6 +28,9 @@ def tiny_config(**overrides):
 class SmallLearner:
     actor_params: Any
 
+    def actor(self, which: str = "online") -> Any:  # LearnerState.actor; the stand-in has one actor
+        return self.actor_params
+
 
 @struct.dataclass
 class SmallState:
