@@ -17,9 +17,10 @@ from snntd3_jax.imu.recording import ImuFormatError  # noqa: E402
 from snntd3_jax.imu.stream import Samples, imu_samples, open_outlet, publish  # noqa: E402
 from snntd3_jax.imu.synthetic import SyntheticConfig, synthetic_stream  # noqa: E402
 from tests.helpers import ROOT  # noqa: E402
+from tests.imu import _lsl_sender as sender  # noqa: E402
 
 configure("machine")  # loopback only, liblsl quiet
-SHORT = SyntheticConfig(n_holds=1, rest_s=2.0)  # about 5 s of stream
+SHORT = sender.SHORT  # about 5 s of stream
 RELEASED = ROOT / "checkpoints" / "reacher3d_snn"
 
 
@@ -30,47 +31,27 @@ def policy():
     return load_policy(RELEASED).numpy_policy()
 
 
-def _samples(config=SHORT, seed=3) -> Samples:
-    raw, _, _ = synthetic_stream(seed, config)
-    return imu_samples(raw.t, raw.gyr, raw.acc, raw.quat, rate_hz=config.rate_hz)
+_samples, _split = sender.samples, sender.split
 
 
-def _send(parts, name, *, speed=10.0, pause_s=0.0, reopen=False, linger_s=0.3, stamps_from=None):
-    """A thread publishing ``parts`` (Samples each) one after the other under one stream name; between
-    parts it pauses, closing the outlet and opening a new one with the same source id if ``reopen``."""
-
-    def run():
-        outlet = open_outlet(parts[0], name, source_id=f"test-{name}")
-        outlet.wait_for_consumers(10.0)
-        start = None
-        for i, part in enumerate(parts):
-            if i:
-                if reopen:
-                    del outlet
-                    time.sleep(pause_s)
-                    outlet = open_outlet(part, name, source_id=f"test-{name}")
-                    outlet.wait_for_consumers(10.0)
-                else:
-                    time.sleep(pause_s)
-            from pylsl import local_clock
-
-            start = local_clock() if start is None else start
-            # stamps keep the recording's clock across the parts
-            t0 = part.t[0] - parts[0].t[0]
-            publish(outlet, part, speed=speed, start=start + t0)
-        time.sleep(linger_s)
-
-    thread = threading.Thread(target=run, daemon=True)
+def _send(parts, name, *, speed=10.0, pause_s=0.0, linger_s=0.3):
+    """A thread publishing ``parts`` (Samples each) one after the other under one stream name
+    (``tests.imu._lsl_sender.send``); a test that closes an outlet mid-stream sends from a process
+    of its own instead (``_send_process``)."""
+    thread = threading.Thread(target=sender.send, args=(parts, name),
+                              kwargs={"speed": speed, "pause_s": pause_s, "linger_s": linger_s},
+                              daemon=True)
     thread.start()
     return thread
 
 
-def _split(samples: Samples, at_s: float, gap_s: float = 0.0):
-    """(head, tail) of ``samples`` at ``at_s`` s, the tail's clock moved ``gap_s`` later."""
-    k = int(np.searchsorted(samples.t - samples.t[0], at_s))
-    head = Samples(samples.t[:k], samples.values[:k], samples.channels, samples.rate_hz)
-    tail = Samples(samples.t[k:] + gap_s, samples.values[k:], samples.channels, samples.rate_hz)
-    return head, tail
+def _send_process(name, *options):
+    """``tests.imu._lsl_sender`` in a process of its own, returned once its first outlet is open."""
+    proc = subprocess.Popen([sys.executable, "-m", "tests.imu._lsl_sender", name, *options], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()
+    assert first.strip() == "OUTLET", (first, proc.stderr.read() if proc.poll() is not None else "")
+    return proc
 
 
 def _follow(policy, name, **kwargs):
@@ -140,10 +121,12 @@ def test_a_stream_that_stalls_and_one_that_comes_back(policy):
     assert any("stalled for" in note and "resumed" in note for note in stalled.live["notes"]), stalled.live
     assert any("no sample for 1 s" in line for line in lines)
 
-    head, tail = _split(_samples(), 3.0, gap_s=0.1)  # the outlet closes; 0.1 s of samples is lost
-    thread = _send([head, tail], "reopen", speed=5.0, pause_s=0.5, reopen=True)
+    # the outlet closes and reopens; 0.1 s of samples is lost. From a process of its own: liblsl can
+    # crash a process whose outlet is destroyed while an inlet of the same process reads from it
+    proc = _send_process("reopen", "--speed", "5", "--pause-s", "0.5", "--split-s", "3.0", "--gap-s", "0.1", "--reopen")
     back, _ = _follow(policy, "reopen", timeout_s=6.0)  # a busy host takes seconds to discover the new outlet
-    thread.join()
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and out.strip() == "DONE", err
     assert back.live["reconnections"] == 1 and any("came back" in note for note in back.live["notes"]), back.live
     assert back.live["counts"]["gaps"] == 1 and back.stream.t[-1] > 4.0  # bridged, followed to the end
 
