@@ -195,7 +195,7 @@ class Scoring(Hook):
         env_steps = int(report.metrics.env_steps)
         if not bool(report.metrics.finite):
             raise RuntimeError(f"non-finite loss or parameter after {env_steps} env steps")
-        evaluate = lambda: run.programs.evaluate(run.state.learner.actor(run.config.run.eval_actor), self.key, run.hp)  # noqa: E731
+        evaluate = lambda: run.programs.evaluate(run.policy_params(), self.key, run.hp)  # noqa: E731
         if self.scorer.due() and self.scorer.record(evaluate, env_steps):
             run.request_stop("scored: 0.95 reached and held, or the budget spent")
 

@@ -22,7 +22,6 @@ from pathlib import Path
 from benchmarks._tables import fixed, markdown_table, show_and_save
 
 EVAL_SEED = 790001  # fresh targets: the seed of the recipe page's checks, which no run trains on
-ACTORS = ("online", "target")
 
 
 def compare(run_dir: Path, episodes: int, seed: int, steps: list[int] | None = None) -> dict:
@@ -30,6 +29,7 @@ def compare(run_dir: Path, episodes: int, seed: int, steps: list[int] | None = N
     import jax
 
     from snntd3_jax.checkpoints import RunCheckpoints, read_config
+    from snntd3_jax.config import EVAL_ACTORS
     from snntd3_jax.training.trainer import make_train
 
     config = read_config(run_dir / "config.json")
@@ -46,9 +46,8 @@ def compare(run_dir: Path, episodes: int, seed: int, steps: list[int] | None = N
             raise SystemExit(f"target_actor.py: error: {run_dir} has no checkpoint step {missing} (it has {available})")
         for step in steps or available:
             state, meta = checkpoints.restore(template, step)
-            learner = state.learner
-            for actor, params in zip(ACTORS, (learner.actor_params, learner.target_actor_params)):
-                summary = evaluate(params, key).summary()
+            for actor in EVAL_ACTORS:
+                summary = evaluate(state.learner.actor(actor), key).summary()
                 rows.append({"step": step, "chunk": meta.get("chunk"), "env_steps": int(state.env_steps), "actor": actor,
                              "reached": summary["reached_rate"], "held": summary["held_rate"],
                              "final_distance_mm_median": summary["final_distance_mm_median"]})

@@ -26,7 +26,7 @@ from flax import struct
 
 from snntd3_jax.learner import distributional, normalization
 from snntd3_jax.learner.buffer import ReplayBuffer, Transition, buffer_sample, buffer_sample_nstep
-from snntd3_jax.config import HyperParams
+from snntd3_jax.config import EVAL_ACTORS, HyperParams
 from snntd3_jax.learner.spiking import NeuronParams
 
 
@@ -45,8 +45,8 @@ class LearnerState:
     def actor(self, which: str = "online") -> dict:
         """The parameters of the online actor, or of the target actor for ``which="target"``
         (``RunConfig.eval_actor``)."""
-        if which not in ("online", "target"):
-            raise ValueError(f"which must be 'online' or 'target', got {which!r}")
+        if which not in EVAL_ACTORS:
+            raise ValueError(f"which must be one of {', '.join(EVAL_ACTORS)}, got {which!r}")
         return self.target_actor_params if which == "target" else self.actor_params
 
 

@@ -54,6 +54,10 @@ class Run:
     def wall_s(self) -> float:
         return time.perf_counter() - self.wall_start
 
+    def policy_params(self):
+        """The actor that this run scores and writes (``RunConfig.eval_actor``), on the device."""
+        return self.state.learner.actor(self.config.run.eval_actor)
+
 
 @dataclasses.dataclass
 class ChunkReport:

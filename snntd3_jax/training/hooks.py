@@ -91,7 +91,7 @@ class Evaluator(Hook):
 
     def _evaluate(self, run: Run, key: jax.Array) -> dict[str, Any]:
         with timed(run.meta, "eval_s"):
-            return run.programs.evaluate(run.state.learner.actor(run.config.run.eval_actor), key, run.hp).summary()
+            return run.programs.evaluate(run.policy_params(), key, run.hp).summary()
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         cfg = run.config.run
@@ -163,7 +163,7 @@ class BestPolicy(Hook):
         record = report.evaluation
         best = self.pending[0] if self.pending is not None else run.meta.get("best_eval")
         if record is not None and (best is None or score(record) > score(best)):
-            self.pending = (record, jax.tree.map(lambda x: x.copy(), run.state.learner.actor(run.config.run.eval_actor)))
+            self.pending = (record, jax.tree.map(lambda x: x.copy(), run.policy_params()))
         if self.pending is not None and checkpoint_due(run.config.run, report.chunk, self.written_at):
             self.write(run)
 

@@ -85,7 +85,7 @@ class RunFiles(Hook):
             "first_success": meta["first_success"],
             "best_eval": meta.get("best_eval"),
         }
-        write_policy(self.run_dir / "policy", run_.config, run_.state.learner.actor(run_.config.run.eval_actor), info={"trained": summary})
+        write_policy(self.run_dir / "policy", run_.config, run_.policy_params(), info={"trained": summary})
         self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
         summary["wall_s"] = run_.wall_s()

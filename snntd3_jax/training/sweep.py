@@ -148,7 +148,7 @@ class MemberEvaluator(Hook):
             return
         keys = jax.vmap(jax.random.fold_in, (0, None))(self.eval_keys, report.chunk)
         with timed(run_.meta, "eval_s"):
-            self.last = jax.device_get(run_.programs.evaluate(run_.state.learner.actor(cfg.eval_actor), keys, run_.hp))
+            self.last = jax.device_get(run_.programs.evaluate(run_.policy_params(), keys, run_.hp))
         report.evaluation = {"members": self.last}
 
 
