@@ -33,6 +33,7 @@ from snntd3_jax.checkpoints import RunCheckpoints
 from snntd3_jax.files import WriteFailed, first_line, jsonable, write_text_atomic
 from snntd3_jax.policy.files import export_policy
 from snntd3_jax.training.driver import ChunkReport, Hook, Run, timed
+from snntd3_jax.training.tfevents import EventWriter
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation keys never coincide with a training seed's
 CONFIRM_FOLD = 1  # a confirming evaluation's key: the evaluation's own, folded with this
@@ -220,19 +221,13 @@ class Background:
 
 
 def tensorboard_writer(path: Path):
-    """A TensorBoard ``SummaryWriter`` for ``path``, or None when neither torch's nor tensorboardX's is installed."""
-    for module in ("torch.utils.tensorboard", "tensorboardX"):
-        try:
-            writer_cls = __import__(module, fromlist=["SummaryWriter"]).SummaryWriter
-            return writer_cls(str(path))
-        except Exception:  # not installed, or installed without tensorboard
-            continue
-    return None
+    """The TensorBoard events file of ``path`` (``tfevents.EventWriter``: no torch, no TensorBoard needed)."""
+    return EventWriter(path)
 
 
 class CsvLog(Hook):
-    """``log.csv`` (appended to on resume) and TensorBoard events, which are opened (torch's import
-    can take seconds) and written on the background thread."""
+    """``log.csv`` (appended to on resume) and TensorBoard events, opened and written on the
+    background thread (a writer may be slow to open: ``writer`` is any SummaryWriter-like factory)."""
 
     def __init__(self, run_dir: Path, append: bool, background: Background,
                  writer: Callable[[Path], Any] = tensorboard_writer):
@@ -264,6 +259,7 @@ class CsvLog(Hook):
         if writer is not None:
             for key, value in scalars.items():
                 writer.add_scalar(key, value, step)
+            getattr(writer, "flush", lambda: None)()  # a row at a time, so that TensorBoard follows the run
 
     def finish(self, run: Run) -> None:
         self.close()  # before the run's files are finished, which waits for the background writes

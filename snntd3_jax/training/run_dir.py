@@ -5,7 +5,7 @@ device or a mesh (``programs.compile_programs``), start from a fresh state or th
 checkpoint, and run the driver (``driver.run``) with the hooks that write the directory:
 
     config.json         the config (written first)
-    log.csv             a row per chunk (tensorboard/ too, where installed)
+    log.csv             a row per chunk (tensorboard/ too, as TensorBoard events)
     checkpoints/<N>/    the full training state every checkpoint_every(_s), and the last chunk
     policy_best/        the actor of the best evaluation so far
     policy/             the actor at the end
