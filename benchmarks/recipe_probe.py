@@ -38,7 +38,8 @@ _NOISE = ["--exploration-noise-min", "0.001", "--exploration-noise-max", "0.4"]
 _CRITIC = ["--critic-widths", "512,512", "--critic-layer-norm", "true"]
 _TF32 = ["--network-precision", "default"]
 CANDIDATES = {
-    "default": [],  # today's defaults, the README's command (the fast recipe since 2026-12)
+    "default": [],  # today's defaults, the README's command (the fast recipe since 2026-12; it scores the
+    # target actor since 2026-12-24, so `default` rows of earlier dates scored the online one)
     "default_256": ["--num-envs", "256"],  # the design's env count: the defaults scale the batch, updates and chunk
     # the defaults before 2026-12 at the README's command of then (--num-envs 256); the tables
     # up to 2026-12-19 call it `default`
@@ -118,6 +119,14 @@ def _outside_run(row: dict) -> str:
     return outside + (f" ({row['before_run_s']:.1f}, {row['after_run_s']:.1f})" if "before_run_s" in row else "")
 
 
+def label(row: dict) -> str:
+    """The row's candidate, with the options its run had beyond the candidate's own (``--extra``)."""
+    own = CANDIDATES.get(row["candidate"])
+    options = row.get("options") or []
+    extra = options[len(own):] if own is not None and options[: len(own)] == own else []
+    return row["candidate"] + (f" + `{shlex.join(extra)}`" if extra else "")
+
+
 def render_markdown(data: dict) -> str:
     """One row per candidate and seed: process wall clock, compile, training, and when 0.95 came."""
     from benchmarks._tables import markdown_table
@@ -125,12 +134,12 @@ def render_markdown(data: dict) -> str:
     rows = []
     for r in data["rows"]:
         if "error" in r:
-            rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s",
+            rows.append([label(r), r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s",
                          f"failed: {r['error']}", None, None, None, None, None, None, None, None])
             continue
         last = r["last_eval"] or {}
         at = f"**{r['first_095_run_wall_s']:.0f} s**" if r["reached_095"] else f"not in {data['time_budget_s']:.0f} s of training"
-        rows.append([r["candidate"], r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s", f"{r['compile_s']:.0f} s",
+        rows.append([label(r), r["seed"], r.get("cache", "cold"), f"{r['process_wall_s']:.0f} s", f"{r['compile_s']:.0f} s",
                      f"{r['train_s']:.0f} s", at, f"{r['first_095_env_steps'] / 1e6:.2f}M" if r["reached_095"] else None,
                      f"{r['env_steps'] / 1e6:.2f}M",
                      f"{last.get('reached_rate', float('nan')):.3f} / {last.get('held_rate', float('nan')):.3f}",

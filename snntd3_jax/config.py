@@ -31,7 +31,8 @@ paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, 
 2, tau 0.005, discount 0.99). The rest is the recipe of massively parallel TD3, FastTD3 (Seo
 et al., arXiv 2505.22642, 2025), measured on this task: 1,024 envs, batches of 4,096, 4 updates
 per iteration (each transition sampled about 16 times), 3-step returns, per-env exploration
-stds from [0.001, 0.4], TF32 networks and cuBLAS GEMMs, stopping at a confirmed 0.96. Its other
+stds from [0.001, 0.4], TF32 networks and cuBLAS GEMMs, stopping at a confirmed 0.96 of TD3's
+target actor (the Polyak average that the critics' targets already keep). Its other
 options (a wider critic, observation normalisation, a distributional critic) are off by
 default, so that they keep the earlier behaviour bit for bit; the defaults before 2026-12 are
 the preset ``design``
@@ -362,11 +363,13 @@ class RunConfig(Section):
     chunk's evaluation always runs. The training episodes' held rate is known every chunk at
     no cost and runs a little below the evaluation's, so this skips the evaluations that
     could not stop the run."""
-    eval_actor: str = "online"
+    eval_actor: str = "target"
     """The actor that the evaluations score and that policy/, policy_best/ and each checkpoint's
-    actor hold: 'online' (the actor the updates train) or 'target' (TD3's target actor, the
-    Polyak average of it, tau per actor update, that the critics' targets use). The online
-    actor always acts in training."""
+    actor hold: 'target' (TD3's target actor, the Polyak average of the trained one, tau per
+    actor update, that the critics' targets use; it holds more often at the same point of
+    training, docs/learner.md) or 'online' (the actor the updates train, the design's choice).
+    The online actor always acts in training. A stored config without this field (written
+    before it existed) reads as 'online', the actor such runs scored."""
     checkpoint_every: int = 0
     """Chunks between checkpoints (0: by time alone, see checkpoint_every_s; the last one is always written)."""
     checkpoint_every_s: float = 60.0
@@ -503,7 +506,7 @@ class TrainConfig:
         if not isinstance(values, dict):
             raise ValueError(f"a config is a JSON object, got {type(values).__name__}")
         if "format" not in values and "version" not in values:
-            return cls.from_flat(values)  # version 1: flat
+            return cls.from_flat({**BEFORE_TARGET_ACTOR, **values})  # version 1: flat
         if values.get("format") != CONFIG_FORMAT or values.get("version") != CONFIG_VERSION:
             raise ValueError(f"config format {values.get('format')!r} version {values.get('version')!r}; "
                              f"this code reads {CONFIG_FORMAT!r} versions 1 and {CONFIG_VERSION}")
@@ -518,10 +521,13 @@ class TrainConfig:
             if misplaced:
                 raise ValueError(f"unknown fields in config section {name!r}: {', '.join(misplaced)}")
             flat.update(section)
-        return cls.from_flat(flat)
+        return cls.from_flat({**BEFORE_TARGET_ACTOR, **flat})
 
 
 FIELD_SECTIONS: dict[str, str] = {f.name: s for s, c in SECTIONS.items() for f in dataclasses.fields(c)}
+
+# What a stored config that predates a field's default change meant by leaving it out
+BEFORE_TARGET_ACTOR = {"eval_actor": "online"}
 
 
 # The recipes a user can name (train.py --preset NAME); options given beside one win.
@@ -529,24 +535,25 @@ PRESETS: dict[str, dict[str, Any]] = {
     # The defaults: FastTD3's shape (1,024 envs, batches of 4,096, 4 updates per iteration, so 16
     # replays of each transition, 3-step returns, per-env exploration stds) with TF32 networks and
     # cuBLAS GEMMs, stopping at a confirmed 0.96 (docs/learner.md; benchmarks/pages/recipe.md has its
-    # runs), evaluating once the training episodes hold 0.9; its batch, updates and chunk follow
-    # --num-envs (scaled_to_envs)
+    # runs), evaluating once the training episodes hold 0.9 and scoring and writing TD3's target
+    # actor (since 2026-12-24); its batch, updates and chunk follow --num-envs (scaled_to_envs)
     "fast": dict(n_step=3, exploration_noise_min=0.001, exploration_noise_max=0.4, network_precision="default",
-                 triton_gemm=False, stop_success=0.96, stop_confirm=True, eval_gate=0.9),
+                 triton_gemm=False, stop_success=0.96, stop_confirm=True, eval_gate=0.9, eval_actor="target"),
     # The design's recipe, the defaults until 2026-12: 256 envs, batches of 1,024, 8 updates per
     # iteration (32 replays of each transition), one-step returns, one exploration std of 0.1,
-    # float32 networks, XLA's Triton GEMMs, training to total_steps
+    # float32 networks, XLA's Triton GEMMs, training to total_steps, scoring the online actor
     "design": dict(num_envs=256, batch_size=1024, updates_per_iter=8, iters_per_chunk=250, n_step=1,
                    exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest",
-                   triton_gemm=True, stop_success=0.0, stop_confirm=False, eval_gate=0.0),
+                   triton_gemm=True, stop_success=0.0, stop_confirm=False, eval_gate=0.0, eval_actor="online"),
     # For a laptop's CPU, where gradient updates cost most: smaller networks (128 neurons, T = 3),
     # 1,024 envs and 2 updates of 512 transitions per env step of all of them, 3-step returns,
-    # per-env exploration stds; few, small evaluations; stops after 330 s of training, so that
+    # per-env exploration stds; few, small evaluations of the online actor (the quick start's
+    # measured figures; --eval-actor target held more, docs/quickstart.md); stops after 330 s of training, so that
     # the README's quick start ends within 10 minutes on 2 cores (docs/quickstart.md)
     "cpu": dict(num_envs=1024, hidden=128, timesteps=3, batch_size=512, updates_per_iter=2, n_step=3,
                 exploration_noise_min=0.001, exploration_noise_max=0.4, iters_per_chunk=50, eval_every=20,
                 eval_episodes=200, checkpoint_every_s=120.0, time_budget_s=330.0, total_steps=1_000_000_000,
-                network_precision="highest", stop_success=0.0, stop_confirm=False, eval_gate=0.0),
+                network_precision="highest", stop_success=0.0, stop_confirm=False, eval_gate=0.0, eval_actor="online"),
 }
 
 # What the defaults keep when ``num_envs`` changes (``scaled_to_envs``)

@@ -39,7 +39,7 @@ def test_the_json_round_trip_and_the_flat_format_of_earlier_runs():
     assert set(old.flat()) - set(flat) == {"eval_gate", "eval_compile", "eval_actor"}
     assert (old.run.eval_gate, old.run.eval_actor) == (TrainConfig().run.eval_gate, "online")
     assert {k: v for k, v in old.flat().items() if k in flat} == flat
-    assert old == config.replace(seed=0, iters_per_chunk=250)  # the stored file kept 250
+    assert old == config.replace(seed=0, iters_per_chunk=250, eval_actor="online")  # the stored file kept 250
 
 
 @pytest.mark.parametrize("values, message", [
@@ -109,3 +109,13 @@ def test_help_groups_the_options_by_section():
     for name, cls in SECTIONS.items():
         group = parser._action_groups[titles.index(SECTION_TITLES[name])]
         assert {a.dest for a in group._group_actions} == {f.name for f in dataclasses.fields(cls)}
+
+
+def test_runs_score_the_target_actor_and_configs_from_before_keep_the_online_one():
+    assert TrainConfig().run.eval_actor == "target"  # the defaults since 2026-12-24
+    assert TrainConfig.of(**PRESETS["design"]).run.eval_actor == "online"  # the design's recipe
+    stored = TrainConfig().to_dict()
+    assert TrainConfig.from_dict(json.loads(json.dumps(stored))).run.eval_actor == "target"
+    del stored["run"]["eval_actor"]  # a config.json written before the field existed
+    assert TrainConfig.from_dict(stored).run.eval_actor == "online"
+    assert TrainConfig.from_dict(stored).replace(eval_actor="target") == TrainConfig()

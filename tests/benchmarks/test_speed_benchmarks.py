@@ -51,6 +51,16 @@ def test_table_gives_the_run_time_cost_against_the_first_variant():
     assert "| slow | cold | 1.0 | 2.0 |" in text and "+25.0%" in text and "| x | cold | exit code 1 |" in text
 
 
+def test_a_recipe_row_names_the_options_added_to_its_candidate():
+    """Two runs of one candidate with and without --extra must not read alike in the table."""
+    assert probe.label({"candidate": "default", "options": []}) == "default"
+    assert probe.label({"candidate": "default", "options": ["--eval-actor", "online"]}) == "default + `--eval-actor online`"
+    own = probe.CANDIDATES["default_256"]
+    assert probe.label({"candidate": "default_256", "options": own}) == "default_256"
+    assert probe.label({"candidate": "default_256", "options": own + ["--seed", "3"]}) == "default_256 + `--seed 3`"
+    assert probe.label({"candidate": "gone", "options": ["--n-step", "2"]}) == "gone"  # a candidate no longer listed
+
+
 def test_recipe_candidates_are_valid_train_options():
     assert "default" in probe.CANDIDATES and len(probe.CANDIDATES) >= 4
     for name, options in probe.CANDIDATES.items():

@@ -38,7 +38,7 @@ TINY = dict(num_envs=4, hidden=16, timesteps=2, batch_size=16, updates_per_iter=
             checkpoint_every=1, episode_length=20,
             # the defaults before 2026-12 where today's differ in behaviour: the reference is a run of those
             n_step=1, exploration_noise_min=0.0, exploration_noise_max=0.0, network_precision="highest",
-            triton_gemm=True, stop_success=0.0, stop_confirm=False)
+            triton_gemm=True, stop_success=0.0, stop_confirm=False, eval_actor="online")
 
 
 def machine() -> str:
