@@ -143,6 +143,7 @@ def test_compile_events_name_each_program_as_compile_programs_lowers_it():
     assert sum(event == compile_time.CompileEvents.LOWER for event, _, _ in events.events) == 2
 
 
+@pytest.mark.slow  # compiles a four-member scan of the MJX programs (about 30 s on 2 cores)
 def test_a_scan_of_tiny_members_compiles_and_times_through_the_product():
     """scan_scaling.py end to end on the CPU: compile_programs(SweepMembers(4)) and the run driver's chunks.
 

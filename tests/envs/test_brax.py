@@ -72,6 +72,7 @@ def test_brax_default_wrapping_is_refused():
         wrap_for_training(env, episode_length=10, action_repeat=2)
 
 
+@pytest.mark.slow  # compiles Brax's evaluator and ours over the MJX env (about 30 s on 2 cores)
 def test_brax_evaluator_reports_our_rates():
     """Brax's Evaluator on the adapter gives the rates and distances of snntd3_jax.policy.evaluation."""
     length, n, radius = 60, 16, 0.2
