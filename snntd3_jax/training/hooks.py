@@ -220,17 +220,13 @@ class Background:
             self.raise_failed()
 
 
-def tensorboard_writer(path: Path):
-    """The TensorBoard events file of ``path`` (``tfevents.EventWriter``: no torch, no TensorBoard needed)."""
-    return EventWriter(path)
-
-
 class CsvLog(Hook):
     """``log.csv`` (appended to on resume) and TensorBoard events, opened and written on the
-    background thread (a writer may be slow to open: ``writer`` is any SummaryWriter-like factory)."""
+    background thread; ``writer(folder)`` makes the events writer (``tfevents.EventWriter``, which
+    needs neither torch nor TensorBoard; tests pass slow ones)."""
 
     def __init__(self, run_dir: Path, append: bool, background: Background,
-                 writer: Callable[[Path], Any] = tensorboard_writer):
+                 writer: Callable[[Path], Any] = EventWriter):
         self.path = run_dir / "log.csv"
         self.tensorboard_dir = run_dir / "tensorboard"
         self.append, self.background, self.writer = append, background, writer
@@ -256,18 +252,15 @@ class CsvLog(Hook):
 
     def _tensorboard_row(self, scalars: dict[str, float], step: int) -> None:
         writer = self.tensorboard.result()
-        if writer is not None:
-            for key, value in scalars.items():
-                writer.add_scalar(key, value, step)
-            getattr(writer, "flush", lambda: None)()  # a row at a time, so that TensorBoard follows the run
+        for key, value in scalars.items():
+            writer.add_scalar(key, value, step)
+        writer.flush()  # a row at a time, so that TensorBoard follows the run
 
     def finish(self, run: Run) -> None:
         self.close()  # before the run's files are finished, which waits for the background writes
 
     def _close_tensorboard(self) -> None:
-        writer = self.tensorboard.result()
-        if writer is not None:
-            writer.close()
+        self.tensorboard.result().close()
 
     def close(self) -> None:
         """Closes the CSV now and TensorBoard after the writes queued before it."""

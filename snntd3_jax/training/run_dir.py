@@ -33,8 +33,9 @@ from snntd3_jax.files import WriteFailed, first_line, jsonable, write_text_atomi
 from snntd3_jax.training import runtime, sharding
 from snntd3_jax.training.driver import Hook, Run, run, timed
 from snntd3_jax.training.hooks import (Background, BestPolicy, Checkpointer, CsvLog, DivergenceCheck, Evaluator,
-                                       Progress, TrainingDiverged, tensorboard_writer, write_policy)
+                                       Progress, TrainingDiverged, write_policy)
 from snntd3_jax.training.programs import BackgroundProgram, DeviceMesh, OneDevice, compile_programs
+from snntd3_jax.training.tfevents import EventWriter
 from snntd3_jax.training.trainer import make_train
 
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
@@ -99,7 +100,7 @@ class RunFiles(Hook):
 
 def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False, echo: Callable[[str], None] = print,
                  max_chunks: int | None = None, devices: int | None = None, executable_cache: Any = None,
-                 tensorboard: Callable[[Path], Any] = tensorboard_writer) -> dict[str, Any]:
+                 tensorboard: Callable[[Path], Any] = EventWriter) -> dict[str, Any]:
     """Trains ``config`` into ``run_dir``; returns the summary also written to summary.json.
 
     ``resume`` continues from the newest checkpoint of ``run_dir`` whose files match their

@@ -150,7 +150,7 @@ def records(path: Path | str) -> list[bytes]:
         if length_crc != masked_crc(length_bytes):
             raise ValueError(f"{path}: bad length CRC at byte {at}")
         body = data[at + 12:at + 12 + length]
-        if len(body) < length or at + 16 + length > len(data):
+        if at + 16 + length > len(data):
             raise ValueError(f"{path}: record at byte {at} cut short")
         (body_crc,) = struct.unpack("<I", data[at + 12 + length:at + 16 + length])
         if body_crc != masked_crc(body):

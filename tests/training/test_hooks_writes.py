@@ -46,6 +46,9 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
         def add_scalar(self, key, value, step):
             written.append((key, step))
 
+        def flush(self):
+            pass
+
         def close(self):
             written.append(("closed", -1))
 
