@@ -85,7 +85,7 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    listing = "\n".join(f"    {name:<13}{stage.about}" for name, stage in STAGES.items())
+    listing = "\n".join(f"    {name + ' ':<14}{stage.about}" for name, stage in STAGES.items())
     parser = argparse.ArgumentParser(description=__doc__.format(stages=listing),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     add = parser.add_argument

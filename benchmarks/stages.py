@@ -26,7 +26,7 @@ from types import ModuleType
 from typing import Callable
 
 from benchmarks import (
-    classic_step, cli_runs, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
+    classic_step, cli_runs, compile_parts, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
     following, headlines, imu_broad, live_latency, peers, posture_trap, recipe_probe, sb3_baseline, sb3_env_control, scan_scaling,
     sim2sim_table, startup_cost, train_throughput,
 )
@@ -216,6 +216,9 @@ STAGES: dict[str, Stage] = _registry(
           train_throughput.render_markdown, headline=headlines.throughput, page="throughput"),
     Stage("compile", "compile_time.py --warm: cold and warm persistent-cache compile", run_compile,
           compile_time.render_markdown, output=compile_name, page="compile"),
+    script_stage("compile_parts", compile_parts, "compile_parts.py: the pieces of a training iteration of the "
+                 "defaults (env step, actor, updates, iteration, chunk, evaluation, init), each compiled alone from "
+                 "an empty cache", "--json", "{json}", page="compile"),
     Stage("success", "train.py --stop-success 0.95 for each of --seeds (SAN)", cli_runs.run_success,
           cli_runs.render_success, {"compile": cli_runs.render_success_compile, "curve": cli_runs.render_success_curve},
           headlines.success, page="success"),
