@@ -41,12 +41,20 @@ from benchmarks.compile_time import parse_overrides
 
 PARTS = ("env_step", "actor", "critic_update", "actor_update", "update", "iteration", "chunk", "evaluate", "init")
 _OP = re.compile(r"^\s*(?:%\S+(?:, %\S+)*\s*=\s*)?\"?([a-z_]+\.[a-z_.]+)\"?", re.MULTILINE)
+_FUSION = re.compile(r"=\s[^\n]*?\bfusion\(")
+_CUSTOM_CALL = re.compile(r"=\s[^\n]*?\bcustom-call\(")
 
 
 def count_ops(stablehlo: str) -> int:
     """Operations in a StableHLO module's text (``stablehlo.add``, ``func.call``, ...; each nested
     body's operations counted where they appear)."""
     return sum(1 for m in _OP.finditer(stablehlo) if not m.group(1).startswith(("func.func", "module")))
+
+
+def count_kernels(optimized_hlo: str) -> dict[str, int]:
+    """Fusions and custom calls (library calls such as cuBLAS GEMMs) in XLA's optimised HLO text:
+    on a GPU, each one a kernel that XLA generated or calls."""
+    return {"fusions": len(_FUSION.findall(optimized_hlo)), "custom_calls": len(_CUSTOM_CALL.findall(optimized_hlo))}
 
 
 def part_function(trainer, part: str, key, hp):
@@ -103,10 +111,10 @@ def worker(part: str, overrides: dict, cache_dir: str) -> dict:
     lowered_s = time.perf_counter() - start
     ops = count_ops(lowered.as_text())
     start = time.perf_counter()
-    lowered.compile()
+    compiled = lowered.compile()
     compile_s = time.perf_counter() - start
     return {"part": part, "trace_lower_s": lowered_s, "xla_compile_s": compile_s, "stablehlo_ops": ops,
-            "device": jax.devices()[0].device_kind, "config": overrides}
+            **count_kernels(compiled.as_text()), "device": jax.devices()[0].device_kind, "config": overrides}
 
 
 def run_part(part: str, overrides: dict, timeout_s: float) -> dict:
@@ -131,12 +139,13 @@ def render_markdown(data: dict) -> str:
     rows = []
     for r in data["rows"]:
         if "error" in r:
-            rows.append([r["part"], "-", "-", "-", "-", r["error"]])
+            rows.append([r["part"], "-", None, None, "-", "-", "-", r["error"]])
             continue
         share = f"{r['xla_compile_s'] / chunk['xla_compile_s']:.2f}" if chunk else "-"
-        rows.append([r["part"], f"{r['stablehlo_ops']:,}", f"{r['trace_lower_s']:.1f}", f"{r['xla_compile_s']:.1f}", share, None])
-    return markdown_table(["part", "StableHLO ops", "trace + lower s", "XLA compile s", "of the chunk's", "note"], rows,
-                          align="lrrrrl")
+        rows.append([r["part"], f"{r['stablehlo_ops']:,}", r.get("fusions"), r.get("custom_calls"),
+                     f"{r['trace_lower_s']:.1f}", f"{r['xla_compile_s']:.1f}", share, None])
+    return markdown_table(["part", "StableHLO ops", "fusions", "custom calls", "trace + lower s", "XLA compile s",
+                           "of the chunk's", "note"], rows, align="lrrrrrrl")
 
 
 def main(argv: list[str] | None = None) -> dict:

@@ -3,7 +3,7 @@
 
 A lever is a set of XLA flags and/or config options (``LEVERS`` below: the loops traced as
 scans instead of unrolled copies, one shared trace of the env step, XLA's autotuning levels,
-Triton GEMMs off, and the last two together). Each variant
+Triton GEMMs on or off, LLVM's compile of each program split over threads). Each variant
 runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache directory
 (cold), so that a flag this XLA does not know (it aborts the process) costs that variant
 only: its row says so. With ``--warm`` the same process is started a second time on the
@@ -62,6 +62,11 @@ LEVERS = {
     "triton_gemm": ("", {"triton_gemm": True}),  # XLA's Triton GEMMs on, against the defaults' off
     "autotune_1_no_triton_gemm": ("--xla_gpu_autotune_level=1 --xla_gpu_enable_triton_gemm=false", {}),
     "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
+    # XLA splits each program's LLVM module and compiles the parts on a thread pool (JAX turns this on
+    # itself only with its kernel cache); the second also fixes the number of parts
+    "llvm_parallel": ("--xla_gpu_enable_llvm_module_compilation_parallelism=true", {}),
+    "llvm_parallel_16": ("--xla_gpu_enable_llvm_module_compilation_parallelism=true "
+                         "--xla_gpu_force_compilation_parallelism=16", {}),
     # the networks' matmuls in TF32 (the physics stays float32), with and without Triton GEMMs
     "tf32": ("", {"network_precision": "default"}),
     "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),

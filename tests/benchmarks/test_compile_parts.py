@@ -44,3 +44,10 @@ def test_the_iteration_holds_the_env_step_and_the_updates():
         ops[part] = compile_parts.count_ops(jax.jit(fn).lower(*args).as_text())
     assert ops["iteration"] >= ops["env_step"] + ops["update"]
     assert ops["env_step"] > ops["update"]  # at these sizes the physics is most of what XLA compiles
+
+
+def test_kernels_are_counted_in_the_optimised_program():
+    text = jax.jit(lambda x: jnp.sin(x).max() + jnp.cos(x).sum()).lower(jnp.ones((64, 64))).compile().as_text()
+    counts = compile_parts.count_kernels(text)
+    assert counts["fusions"] >= 2 and counts["custom_calls"] == 0
+    assert compile_parts.count_kernels("%x = f32[] custom-call(%a), custom_call_target=\"gemm\"")["custom_calls"] == 1
