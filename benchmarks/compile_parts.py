@@ -39,6 +39,7 @@ from pathlib import Path
 from benchmarks._tables import markdown_table, show_and_save
 from benchmarks.compile_time import parse_overrides
 
+DONATED = ("chunk", "iteration")  # parts whose first argument is the training state
 PARTS = ("env_step", "actor", "critic_update", "actor_update", "update", "iteration", "chunk", "evaluate", "init")
 _OP = re.compile(r"^\s*(?:%\S+(?:, %\S+)*\s*=\s*)?\"?([a-z_]+\.[a-z_.]+)\"?", re.MULTILINE)
 _FUSION = re.compile(r"=\s[^\n]*?\bfusion\(")
@@ -107,7 +108,8 @@ def worker(part: str, overrides: dict, cache_dir: str) -> dict:
     trainer = make_train(config)
     start = time.perf_counter()
     fn, args = part_function(trainer, part, key, hp)
-    lowered = jax.jit(fn).lower(*args)
+    donate = (0,) if part in DONATED else ()  # as compile_programs compiles the chunk: the state donated
+    lowered = jax.jit(fn, donate_argnums=donate).lower(*args)
     lowered_s = time.perf_counter() - start
     ops = count_ops(lowered.as_text())
     start = time.perf_counter()

@@ -62,11 +62,9 @@ LEVERS = {
     "triton_gemm": ("", {"triton_gemm": True}),  # XLA's Triton GEMMs on, against the defaults' off
     "autotune_1_no_triton_gemm": ("--xla_gpu_autotune_level=1 --xla_gpu_enable_triton_gemm=false", {}),
     "scan_shared_autotune_0": ("--xla_gpu_autotune_level=0", {**SCAN_LOOPS, "share_env_step": True}),
-    # XLA splits each program's LLVM module and compiles the parts on a thread pool (JAX turns this on
-    # itself only with its kernel cache); the second also fixes the number of parts
+    # XLA's LLVM compile of a program split over threads: a flag of jaxlib 0.10's XLA that jaxlib 0.11.2's
+    # CUDA build no longer knows (its process aborts at start; the row says so)
     "llvm_parallel": ("--xla_gpu_enable_llvm_module_compilation_parallelism=true", {}),
-    "llvm_parallel_16": ("--xla_gpu_enable_llvm_module_compilation_parallelism=true "
-                         "--xla_gpu_force_compilation_parallelism=16", {}),
     # the networks' matmuls in TF32 (the physics stays float32), with and without Triton GEMMs
     "tf32": ("", {"network_precision": "default"}),
     "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),
