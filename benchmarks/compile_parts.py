@@ -17,8 +17,11 @@ iteration at the config's sizes:
 * ``chunk``: ``iters_per_chunk`` iterations, what ``train.py`` compiles;
 * ``evaluate``: the evaluation program; ``init``: the initial state.
 
-Per part: the seconds of tracing and lowering, XLA's compile (wall clock of ``.compile()``), and
-the size of what XLA is given (operations in the lowered StableHLO, nested bodies included).
+Per part: the seconds of tracing and lowering, XLA's compile (wall clock of ``.compile()``), the
+size of what XLA is given (operations in the lowered StableHLO, nested bodies included) and of
+what it made (fusions and custom calls in the optimised program: on a GPU, the kernels it
+generated and the library calls). The state's shapes come from tracing the init program once
+before the clock starts.
 A process per part, so that XLA's in-process autotuning results of one part are not reused by
 the next. The parts overlap (the iteration holds an env step and the updates), so their
 compile times are compared with the chunk's, not added up.
@@ -58,11 +61,11 @@ def count_kernels(optimized_hlo: str) -> dict[str, int]:
     return {"fusions": len(_FUSION.findall(optimized_hlo)), "custom_calls": len(_CUSTOM_CALL.findall(optimized_hlo))}
 
 
-def part_function(trainer, part: str, key, hp):
-    """``(function, args)`` for ``part``: a pure function of the trainer and example arguments."""
+def part_function(trainer, part: str, key, hp, state):
+    """``(function, args)`` for ``part``: a pure function of the trainer and example arguments
+    (``state``: the training state's shapes, ``jax.eval_shape(trainer.init, key, hp)``)."""
     import jax
 
-    state = jax.eval_shape(trainer.init, key, hp)  # shapes only: nothing runs before the compile
     td3, cfg = trainer.td3, trainer.config
     if part == "init":
         return trainer.init, (key, hp)
@@ -106,8 +109,9 @@ def worker(part: str, overrides: dict, cache_dir: str) -> dict:
     runtime.configure_for(config.program, compilation_cache=cache_dir)
     hp, key = config.hyperparams(), jax.random.PRNGKey(0)
     trainer = make_train(config)
+    state = jax.eval_shape(trainer.init, key, hp)  # shapes only: nothing runs before the compile
     start = time.perf_counter()
-    fn, args = part_function(trainer, part, key, hp)
+    fn, args = part_function(trainer, part, key, hp, state)
     donate = (0,) if part in DONATED else ()  # as compile_programs compiles the chunk: the state donated
     lowered = jax.jit(fn, donate_argnums=donate).lower(*args)
     lowered_s = time.perf_counter() - start

@@ -38,9 +38,9 @@ def test_the_iteration_holds_the_env_step_and_the_updates():
 
     config = TrainConfig.of(**TINY)
     trainer, hp, key = make_train(config), config.hyperparams(), jax.random.PRNGKey(0)
-    ops = {}
+    state, ops = jax.eval_shape(trainer.init, key, hp), {}
     for part in ("env_step", "update", "iteration"):
-        fn, args = compile_parts.part_function(trainer, part, key, hp)
+        fn, args = compile_parts.part_function(trainer, part, key, hp, state)
         ops[part] = compile_parts.count_ops(jax.jit(fn).lower(*args).as_text())
     assert ops["iteration"] >= ops["env_step"] + ops["update"]
     assert ops["env_step"] > ops["update"]  # at these sizes the physics is most of what XLA compiles
