@@ -37,10 +37,10 @@ import subprocess
 import sys
 import tempfile
 import time
-from pathlib import Path
 
 from benchmarks._tables import markdown_table, show_and_save
 from benchmarks.compile_time import parse_overrides
+from benchmarks.runner import child_environment
 
 DONATED = ("chunk", "iteration")  # parts whose first argument is the training state
 PARTS = ("env_step", "actor", "critic_update", "actor_update", "update", "iteration", "chunk", "evaluate", "init")
@@ -125,8 +125,7 @@ def worker(part: str, overrides: dict, cache_dir: str) -> dict:
 
 def run_part(part: str, overrides: dict, timeout_s: float) -> dict:
     """One part in a fresh process with an empty cache; a failed part is a row with its reason."""
-    root = str(Path(__file__).resolve().parents[1])
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(x for x in (root, os.environ.get("PYTHONPATH", "")) if x))
+    env = child_environment()  # this checkout first on PYTHONPATH
     with tempfile.TemporaryDirectory(prefix="snntd3_parts_") as cache:
         cmd = [sys.executable, __file__, "--worker", part, "--set-json", json.dumps(overrides), "--cache-dir", cache]
         try:
