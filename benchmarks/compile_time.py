@@ -3,7 +3,10 @@
 
 A lever is a set of XLA flags and/or config options (``LEVERS`` below: the loops traced as
 scans instead of unrolled copies, one shared trace of the env step, XLA's autotuning levels,
-Triton GEMMs on or off, LLVM's compile of each program split over threads). Each variant
+Triton GEMMs on or off, LLVM's compile of each program split over threads, the chunk as
+host-loop pieces). For a host-loop chunk the XLA chunk column is the longest of its three
+pieces' compiles (they compile at the same time; each is kept in the row), and its trace and
+lowering are theirs summed. Each variant
 runs in its own process with ``XLA_FLAGS`` set and an empty persistent cache directory
 (cold), so that a flag this XLA does not know (it aborts the process) costs that variant
 only: its row says so. With ``--warm`` the same process is started a second time on the
@@ -68,6 +71,8 @@ LEVERS = {
     # the networks' matmuls in TF32 (the physics stays float32), with and without Triton GEMMs
     "tf32": ("", {"network_precision": "default"}),
     "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),
+    # the chunk as two programs per iteration that the host calls in turn, compiled at the same time
+    "host_loop": ("", {"chunk_loop": "host"}),
 }
 
 
@@ -163,7 +168,8 @@ def worker(args: argparse.Namespace) -> dict:
 
     from snntd3_jax.config import TrainConfig
     from snntd3_jax.training import runtime
-    from snntd3_jax.training.programs import PROGRAMS, OneDevice, compile_programs
+    from snntd3_jax.training.host_loop import PIECES
+    from snntd3_jax.training.programs import OneDevice, compile_programs, program_names
     from snntd3_jax.training.trainer import make_train
 
     config = TrainConfig.of(**{"num_envs": args.num_envs, "actor": args.actor, **json.loads(args.overrides)})
@@ -174,7 +180,12 @@ def worker(args: argparse.Namespace) -> dict:
     events = CompileEvents()
     with events:
         programs = compile_programs(trainer, OneDevice(), key=key, hp=hp, echo=lambda _: None)
-    row: dict = {**events.by_program(PROGRAMS), "total_s": programs.compile_s, "config": json.loads(args.overrides)}
+    stages = events.by_program(program_names(config))
+    pieces = {name: stages["compile_s"].pop(name) for name in PIECES if name in stages["compile_s"]}
+    if pieces:  # a host-loop chunk: its pieces compile at the same time, so the chunk's is the longest
+        stages["compile_s"]["chunk"] = max(pieces.values())
+        stages["chunk_pieces_compile_s"] = pieces
+    row: dict = {**stages, "total_s": programs.compile_s, "config": json.loads(args.overrides)}
     print(f"[{args.name}] compiled in {row['total_s']:.1f}s {row['compile_s']}", file=sys.stderr, flush=True)
     row.update(_time_runs(config, programs, key, hp, args.repeats, args.lock))
     row["device"] = jax.devices()[0].device_kind

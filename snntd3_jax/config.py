@@ -54,6 +54,7 @@ import jax.numpy as jnp
 from flax import struct
 
 LOOP_MODES = ("unroll", "scan")
+CHUNK_LOOPS = ("scan", "host")  # ProgramConfig.chunk_loop
 ACTORS = ("snn", "mlp")
 EVAL_ACTORS = ("online", "target")  # which of TD3's actors a run scores and writes
 RESETS = ("zero", "subtract")
@@ -303,7 +304,8 @@ class ProgramConfig(Section):
     matmul precisions (to rounding) and the chunk and evaluation sizes."""
 
     CHOICES = {"matmul_precision": MATMUL_PRECISIONS, "network_precision": NETWORK_PRECISIONS,
-               "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES, "eval_compile": ("auto", "background", "upfront")}
+               "delay_loop": LOOP_MODES, "time_loop": LOOP_MODES, "eval_compile": ("auto", "background", "upfront"),
+               "chunk_loop": CHUNK_LOOPS}
     POSITIVE = ("iters_per_chunk", "eval_episodes")
 
     iters_per_chunk: int = 100
@@ -331,6 +333,10 @@ class ProgramConfig(Section):
     chunk alone); 'upfront', with the others before the first chunk; 'auto' (the default),
     background on a GPU, where the chunks run on the device beside the host's compile, and
     upfront on a CPU, where both would share the same cores."""
+    chunk_loop: str = "scan"
+    """How a chunk's iterations run: 'scan', one compiled program (a lax.scan); 'host', two
+    programs per iteration (the env step, the updates) that the host calls in turn, which XLA
+    compiles at the same time on two threads (one device only; snntd3_jax.training.host_loop)."""
 
 
 @dataclasses.dataclass(frozen=True)

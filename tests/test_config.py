@@ -36,7 +36,7 @@ def test_the_json_round_trip_and_the_flat_format_of_earlier_runs():
     old = read_config(DATA / "config_flat_v1.json")
     flat = json.loads((DATA / "config_flat_v1.json").read_text())
     # fields added since take their defaults; the stored ones read back as they were
-    assert set(old.flat()) - set(flat) == {"eval_gate", "eval_compile", "eval_actor"}
+    assert set(old.flat()) - set(flat) == {"eval_gate", "eval_compile", "eval_actor", "chunk_loop"}
     assert (old.run.eval_gate, old.run.eval_actor) == (TrainConfig().run.eval_gate, "online")
     assert {k: v for k, v in old.flat().items() if k in flat} == flat
     assert old == config.replace(seed=0, iters_per_chunk=250, eval_actor="online")  # the stored file kept 250

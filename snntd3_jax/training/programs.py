@@ -2,7 +2,9 @@
 
 ``compile_programs(trainer, placement)`` traces the trainer's pure functions and compiles
 them ahead of time into ``Programs``: ``init(key, hp) -> state``, ``chunk(state, hp) ->
-(state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``.
+(state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``. With
+``ProgramConfig.chunk_loop`` "host" (one device) the chunk is compiled as three smaller
+programs that the host calls per iteration (snntd3_jax.training.host_loop), and is called the same way.
 The placement says where the state lives:
 
 * ``OneDevice()``: the default device; the executable cache can hold these programs;
@@ -35,7 +37,7 @@ from typing import Any, Callable
 import jax
 from jax.sharding import Mesh
 
-from snntd3_jax.training import sharding
+from snntd3_jax.training import host_loop, sharding
 from snntd3_jax.training.trainer import Trainer, make_train
 
 PROGRAMS = ("chunk", "evaluate", "init")  # in the order they are compiled
@@ -99,6 +101,8 @@ def compile_programs(trainer: Trainer, placement: Placement = OneDevice(), *, ke
     ``SweepMembers``). ``cache`` (an ``exec_cache.ExecutableCache``) serves ``OneDevice``
     programs from disk when it has all three and stores them when it has not.
     """
+    if trainer.config.program.chunk_loop == "host" and not isinstance(placement, OneDevice):
+        raise ValueError(f"chunk_loop 'host' runs on one device; use chunk_loop 'scan' for {type(placement).__name__}")
     identity = _identity(trainer, placement)
     if identity is not None and identity in _COMPILED:
         return dataclasses.replace(_COMPILED[identity], compile_s=0.0, from_cache=False, reused=True)
@@ -129,18 +133,33 @@ def _identity(trainer: Trainer, placement: Placement) -> tuple | None:
             str(jax.config.jax_default_matmul_precision), os.environ.get("XLA_FLAGS", ""))
 
 
+def program_names(config) -> tuple[str, ...]:
+    """The programs ``compile_programs`` compiles for ``config`` on one device, in the order they are
+    lowered: the chunk (or, with ``chunk_loop`` "host", its three pieces), the evaluation, init."""
+    chunk = tuple(host_loop.PIECES) if config.program.chunk_loop == "host" else ("chunk",)
+    return chunk + PROGRAMS[1:]
+
+
 def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
     config = trainer.config
+    names = program_names(config)
     if cache is not None:
         start = time.perf_counter()
-        loaded = {name: cache.load(config, name) for name in PROGRAMS}
+        loaded = {name: cache.load(config, name) for name in names}
         if all(program is not None for program in loaded.values()):
             echo(f"loaded the compiled programs from the executable cache {cache.directory}")
-            return Programs(trainer, placement, **loaded, compile_s=time.perf_counter() - start, from_cache=True)
+            return Programs(trainer, placement, **_assembled(trainer, loaded), compile_s=time.perf_counter() - start,
+                            from_cache=True)
     state = jax.eval_shape(trainer.init, key, hp)
     background = ("evaluate",) if in_background(config.program.eval_compile) else ()
+    if config.program.chunk_loop == "host":
+        args = host_loop.example_args(trainer, state, hp)
+        chunk = {name: (jax.jit(fn, donate_argnums=donated), args[name])
+                 for name, (fn, donated) in host_loop.pieces(trainer).items()}
+    else:
+        chunk = {"chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp))}
     compiled, seconds = compile_concurrently({
-        "chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp)),
+        **chunk,
         "evaluate": (jax.jit(_evaluation(trainer)), (state.learner.actor_params, key, hp)),
         "init": (jax.jit(trainer.init), (key, hp)),
     }, background=background)
@@ -156,7 +175,16 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
                 program.on_ready = functools.partial(store, name)  # once the first call has it
             else:
                 store(name, program)
-    return Programs(trainer, placement, **compiled, compile_s=seconds)
+    return Programs(trainer, placement, **_assembled(trainer, compiled), compile_s=seconds)
+
+
+def _assembled(trainer: Trainer, compiled: dict[str, Any]) -> dict[str, Any]:
+    """``{init, chunk, evaluate}`` from the compiled programs by name (a host-loop chunk from its pieces)."""
+    if "chunk" in compiled:
+        return {name: compiled[name] for name in PROGRAMS}
+    chunk = host_loop.HostLoopChunk(*(compiled[name] for name in host_loop.PIECES),
+                                    iters=trainer.config.program.iters_per_chunk, zeros=host_loop.host_zeros(trainer))
+    return {"chunk": chunk, "evaluate": compiled["evaluate"], "init": compiled["init"]}
 
 
 def _mesh(trainer, placement: DeviceMesh, key, hp) -> Programs:
@@ -265,4 +293,4 @@ class BackgroundProgram:
 
 
 __all__ = ["BackgroundProgram", "DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs",
-           "forget_compiled"]
+           "forget_compiled", "program_names"]

@@ -178,6 +178,11 @@ class Trainer:
     def iteration(self, state: TrainState, hp: HyperParams):
         """Act in every env, then ``updates_per_iter`` gradient updates once the warm-up is over."""
         state, episode_sums = self._collect(state, hp)
+        state, info = self._learn(state, hp)
+        return state, (info, episode_sums)
+
+    def _learn(self, state: TrainState, hp: HyperParams):
+        """The second half of an iteration: ``updates_per_iter`` gradient updates (none in the warm-up)."""
         key, k_update = jax.random.split(state.key)
         cfg = self.config
 
@@ -191,29 +196,54 @@ class Trainer:
         learning = state.env_steps > cfg.warmup_iters * cfg.env.num_envs
         learner, info = jax.lax.cond(learning, learn, wait, state.learner)
         state = state.replace(learner=learner, key=key, iteration=state.iteration + 1)
-        return state, (info, episode_sums)
+        return state, info
 
     def chunk(self, state: TrainState, hp: HyperParams):
         """``iters_per_chunk`` iterations in one ``lax.scan``; returns (state, ChunkMetrics)."""
         state, (info, sums) = jax.lax.scan(
             lambda s, _: self.iteration(s, hp), state, None, length=self.config.program.iters_per_chunk
         )
-        info = jax.tree.map(jnp.mean, info)
-        sums = jax.tree.map(jnp.sum, sums)
+        return state, self._metrics(state, jax.tree.map(jnp.sum, info), jax.tree.map(jnp.sum, sums),
+                                    finite=_all_finite(info))
+
+    # -- the chunk as host-loop pieces (ProgramConfig.chunk_loop "host") ------------------
+    # The same iteration as ``chunk``'s scan body, cut in two programs that the host calls in
+    # turn (snntd3_jax.training.host_loop), each adding its figures to running sums.
+    def collect_into(self, state: TrainState, sums: dict[str, jax.Array], hp: HyperParams):
+        """The first half of an iteration (one env step in every env); ``sums`` gains its episode figures."""
+        state, episode_sums = self._collect(state, hp)
+        return state, jax.tree.map(jnp.add, sums, episode_sums)
+
+    def learn_into(self, state: TrainState, totals: UpdateInfo, hp: HyperParams):
+        """The second half of an iteration (the gradient updates); ``totals`` gains its losses."""
+        state, info = self._learn(state, hp)
+        return state, jax.tree.map(jnp.add, totals, info)
+
+    def zero_sums(self) -> tuple[UpdateInfo, dict[str, jax.Array]]:
+        """The running sums of a chunk before its first iteration: (update totals, episode sums)."""
+        zero = jnp.zeros((), jnp.float32)
+        return UpdateInfo(critic_loss=zero, actor_loss=zero, q_mean=zero), {name: zero for name in _EPISODE_SUMS}
+
+    def chunk_metrics(self, state: TrainState, totals: UpdateInfo, sums: dict[str, jax.Array]) -> ChunkMetrics:
+        """The ``ChunkMetrics`` of a chunk run as host-loop pieces, from its running sums."""
+        return self._metrics(state, totals, sums, finite=_all_finite(totals))
+
+    def _metrics(self, state: TrainState, totals: UpdateInfo, sums: dict[str, jax.Array], finite) -> ChunkMetrics:
+        """Per-iteration means of the losses, per-episode means of the episode figures."""
+        iters = self.config.program.iters_per_chunk
         count = jnp.maximum(sums["episodes"], 1.0)
-        metrics = ChunkMetrics(
-            critic_loss=info.critic_loss,
-            actor_loss=info.actor_loss,
-            q_mean=info.q_mean,
+        return ChunkMetrics(
+            critic_loss=totals.critic_loss / iters,
+            actor_loss=totals.actor_loss / iters,
+            q_mean=totals.q_mean / iters,
             episodes=sums["episodes"],
             episode_return=sums["episode_return"] / count,
             reached_rate=sums["reached"] / count,
             held_rate=sums["held"] / count,
             final_distance=sums["final_distance"] / count,
             env_steps=state.env_steps,
-            finite=_all_finite((info, state.learner.actor_params, state.learner.critic_params)),
+            finite=finite & _all_finite((state.learner.actor_params, state.learner.critic_params)),
         )
-        return state, metrics
 
     def evaluate(self, actor_params, key: jax.Array, hp: HyperParams, episodes: int | None = None) -> EvalMetrics:
         """The deterministic policy on ``episodes`` fresh random targets, fixed within each episode
@@ -234,6 +264,9 @@ def _with_obs_stats(learner: LearnerState, obs: jax.Array) -> LearnerState:
         actor_params=normalization.set_stats(learner.actor_params, stats),
         target_actor_params=normalization.set_stats(learner.target_actor_params, stats),
     )
+
+
+_EPISODE_SUMS = ("episodes", "episode_return", "reached", "held", "final_distance")
 
 
 def _episode_sums(env_state: EnvState) -> dict[str, jax.Array]:
