@@ -167,8 +167,9 @@ class Reacher3D:
         dwell before each move (mean 1.5 s by default) and of a glide (0.8-1.5 s); ``target_elevation``:
         how fresh targets are drawn, "volume" (the task's) or "angle" (``task.target_from_uniform``);
         ``start_poses``: "task" (the task's start poses), "wide" (``task.wide_start_qpos_from_uniform``)
-        or "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
-        elbow-up pose nearest their target); ``unrolled_linalg``: trace ``mjx.step`` with MJX's
+        "elbow_up" (``task.elbow_up_start_qpos_from_uniform``: half the episodes near the
+        elbow-up pose nearest their target) or "trap" (``task.trap_start_qpos_from_uniform``: near
+        that pose where it cannot reach the target, else the task's); ``unrolled_linalg``: trace ``mjx.step`` with MJX's
         dense Cholesky factor and solve written out as fused arithmetic
         (``small_linalg.unrolled_cholesky``; the default, 1.4x the env steps/s at 256 and 4,096
         envs on an H200, benchmarks/pages/env.md) or, with False, as library calls

@@ -79,7 +79,13 @@ WIDE_START_ELBOW = (-2.2, 2.2)
 # task's do.
 ELBOW_UP_SHARE = 0.5
 ELBOW_UP_JITTER = 0.25  # rad, uniform either way on the shoulder and the elbow
-START_POSES = ("task", "wide", "elbow_up")
+# Trap start poses (a training option): the episodes whose target the elbow-up pose cannot reach
+# (its fingertip more than TRAP_SHORT from the target; about 7% of the task's targets, 13% with
+# targets uniform in angle) start near that pose, from which the target needs the swing into
+# the mirrored posture; all others start as the task's do, so that the elbow-up posture is never
+# a start from which the target is simply reached.
+TRAP_SHORT = 0.005  # m, the success radius
+START_POSES = ("task", "wide", "elbow_up", "trap")
 SHOULDER_LIMIT = 1.9  # rad either way, the MJCF's shoulder range (tests/envs/test_elbow_up_starts.py checks both)
 ELBOW_LIMIT = 2.8  # rad either way, the MJCF's elbow range
 
@@ -251,13 +257,29 @@ def elbow_up_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
     return xp.where(use, up, fallback)
 
 
+def trap_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
+    """Where the elbow-up pose nearest ``target`` leaves the fingertip more than TRAP_SHORT short
+    of it, that pose jittered by up to ELBOW_UP_JITTER (u[..., 1:3]) within the joint limits;
+    else, or where that pose has a collision flag, ``fallback`` (..., 3), a pose of the task's starts."""
+    pose = elbow_up_qpos(target, xp)
+    short = xp.sqrt(xp.sum((forward_kinematics(pose, xp)[1] - target) ** 2, axis=-1)) > TRAP_SHORT
+    jitter = (2.0 * u[..., 1:3] - 1.0) * ELBOW_UP_JITTER
+    shoulder = xp.minimum(xp.maximum(pose[..., 1] + jitter[..., 0], -SHOULDER_LIMIT), SHOULDER_LIMIT)
+    elbow = xp.minimum(xp.maximum(pose[..., 2] + jitter[..., 1], 0.0), ELBOW_LIMIT)
+    up = xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
+    return xp.where((short & _collision_free(up, xp))[..., None], up, fallback)
+
+
 def training_start_qpos(start_poses: str, u, target, task_pose, xp: ModuleType):
-    """The start pose (..., 3) of ``start_poses`` ("task", "wide" or "elbow_up", START_POSES)
-    from uniform samples u (..., 3), the episode's ``target`` and its pose of the task's starts."""
+    """The start pose (..., 3) of ``start_poses`` ("task", "wide", "elbow_up" or "trap",
+    START_POSES) from uniform samples u (..., 3), the episode's ``target`` and its pose of the
+    task's starts."""
     if start_poses == "wide":
         return wide_start_qpos_from_uniform(u, task_pose, xp)
     if start_poses == "elbow_up":
         return elbow_up_start_qpos_from_uniform(u, target, task_pose, xp)
+    if start_poses == "trap":
+        return trap_start_qpos_from_uniform(u, target, task_pose, xp)
     return task_pose
 
 

@@ -60,7 +60,7 @@ EVAL_ACTORS = ("online", "target")  # which of TD3's actors a run scores and wri
 RESETS = ("zero", "subtract")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
 TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
-START_POSES = ("task", "wide", "elbow_up")  # envs.task.START_POSES
+START_POSES = ("task", "wide", "elbow_up", "trap")  # envs.task.START_POSES
 NETWORK_PRECISIONS = ("highest", "high", "default")
 MATMUL_PRECISIONS = ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16")
 CONFIG_FORMAT = "snntd3_jax-config"
@@ -160,7 +160,8 @@ class EnvConfig(Section):
     (uniform in angle: about twice the share near the top)."""
     start_poses: str = "task"
     """Training start poses: 'task', 'wide' (bent postures over most of the joint ranges) or
-    'elbow_up' (half the episodes near the elbow-up pose nearest their target)."""
+    'elbow_up' (half the episodes near the elbow-up pose nearest their target) or 'trap' (the
+    episodes whose target that pose cannot reach start near it; the others as the task's)."""
 
 
 @dataclasses.dataclass(frozen=True)

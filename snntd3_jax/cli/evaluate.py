@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=("mjx", "classic"), default="mjx", help="physics for random targets (default: mjx)")
     p.add_argument("--policy-impl", choices=("jax", "numpy"), default="numpy",
                    help="classic backend and IMU replay: the plain numpy forward pass (default, fastest at batch 1 on a CPU) or JAX")
-    p.add_argument("--start-poses", choices=("task", "wide", "elbow_up"), default="task",  # envs.task.START_POSES
+    p.add_argument("--start-poses", choices=("task", "wide", "elbow_up", "trap"), default="task",  # envs.task.START_POSES
                    help="random targets: start poses, the task's, bent ones over most of the joint ranges, or for half "
                         "the episodes the elbow-up pose nearest the target (default: task)")
     p.add_argument("--success-radius", type=_at_least(float, 0.0, strict=True, high=FLOAT32_MAX), default=None, help="success radius in metres (default: the one trained for)")

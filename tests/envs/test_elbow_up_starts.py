@@ -107,3 +107,48 @@ def test_evaluate_offers_every_start_pose():
 
     action = next(a for a in evaluate.build_parser()._actions if a.dest == "start_poses")
     assert tuple(action.choices) == task.START_POSES
+
+
+def test_trap_starts_are_elbow_up_poses_exactly_where_that_pose_cannot_reach_the_target():
+    n = 20000
+    rng = np.random.default_rng(5)
+    u, targets = rng.random((n, 3)), _targets(n, 6)
+    fallback = task.start_qpos_from_uniform(rng.random((n, 3)), np)
+    q = task.trap_start_qpos_from_uniform(u, targets, fallback, np)
+    kept = ~np.all(q == fallback, axis=-1)
+    up = task.elbow_up_qpos(targets, np)
+    short = np.linalg.norm(task.forward_kinematics(up, np)[1] - targets, axis=-1) > task.TRAP_SHORT
+    np.testing.assert_array_equal(kept, short)  # every unreachable target, and no other, starts trapped
+    assert 0.05 < kept.mean() < 0.1  # about 7% of the task's targets
+    assert np.abs(q[kept, 1:] - up[kept, 1:]).max() <= task.ELBOW_UP_JITTER + 1e-12
+    np.testing.assert_array_equal(q[kept, 0], up[kept, 0])
+    assert (q[kept, 2] >= 0).all() and np.all(q[kept, 1] <= -task.SHOULDER_LIMIT + task.ELBOW_UP_JITTER)
+    # a trapped start is out of reach of its target by more than the success radius, before the jitter
+    assert (np.linalg.norm(task.forward_kinematics(up[kept], np)[1] - targets[kept], axis=-1) > 0.005).all()
+
+
+def test_both_envs_start_trapped_on_the_same_high_targets():
+    keys = jax.random.split(jax.random.PRNGKey(7), 512)
+    env = Reacher3D(start_poses="trap", target_elevation="angle")
+    state = jax.vmap(env.reset)(keys)
+    q, targets = np.asarray(state.data.qpos, np.float64), np.asarray(state.target, np.float64)
+    up = task.elbow_up_qpos(targets, np)
+    trapped = np.abs(q[:, 1:] - up[:, 1:]).max(axis=-1) <= task.ELBOW_UP_JITTER + 1e-5
+    short = np.linalg.norm(task.forward_kinematics(up, np)[1] - targets, axis=-1) > task.TRAP_SHORT
+    assert trapped[short].all() and 0.08 < short.mean() < 0.2  # targets uniform in angle: about 13%
+    elevation = np.degrees(np.arcsin((targets - np.asarray(task.SHOULDER))[:, 2] / np.linalg.norm(
+        targets - np.asarray(task.SHOULDER), axis=-1)))
+    assert elevation[short].min() > 35 and np.median(elevation[short]) > 55  # high targets alone
+    classic, plain = Reacher3DEnv(start_poses="trap"), Reacher3DEnv()  # the classic env: the task's targets
+    starts = 0
+    for seed in range(400):
+        plain.reset(seed=seed)
+        classic.reset(seed=seed)
+        np.testing.assert_array_equal(plain.target, classic.target)
+        pose = task.elbow_up_qpos(classic.target, np)
+        if np.linalg.norm(task.forward_kinematics(pose, np)[1] - classic.target) > task.TRAP_SHORT:
+            starts += 1
+            assert np.abs(classic.data.qpos[1:] - pose[1:]).max() <= task.ELBOW_UP_JITTER + 1e-9
+        else:
+            np.testing.assert_array_equal(classic.data.qpos, plain.data.qpos)
+    assert 10 < starts < 50  # about 7% of 400
