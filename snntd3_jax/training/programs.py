@@ -2,10 +2,11 @@
 
 ``compile_programs(trainer, placement)`` traces the trainer's pure functions and compiles
 them ahead of time into ``Programs``: ``init(key, hp) -> state``, ``chunk(state, hp) ->
-(state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``. With
-``ProgramConfig.chunk_loop`` "host" (one device) the chunk is compiled as three smaller
-programs that the host calls per iteration (snntd3_jax.training.host_loop), and is called the same way.
-The placement says where the state lives:
+(state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``.
+With ``ProgramConfig.chunk_loop`` "host" (one device) the chunk is compiled as smaller programs
+that the host calls per iteration, with a packing step before and after
+(snntd3_jax.training.host_loop); it is called the same way. The placement says where the state
+lives:
 
 * ``OneDevice()``: the default device; the executable cache can hold these programs;
 * ``DeviceMesh(mesh)``: the envs split over the mesh's devices and, by default, each replayed
@@ -135,7 +136,7 @@ def _identity(trainer: Trainer, placement: Placement) -> tuple | None:
 
 def program_names(config) -> tuple[str, ...]:
     """The programs ``compile_programs`` compiles for ``config`` on one device, in the order they are
-    lowered: the chunk (or, with ``chunk_loop`` "host", its three pieces), the evaluation, init."""
+    lowered: the chunk (or, with ``chunk_loop`` "host", its pieces), the evaluation, init."""
     chunk = tuple(host_loop.PIECES) if config.program.chunk_loop == "host" else ("chunk",)
     return chunk + PROGRAMS[1:]
 
@@ -153,9 +154,11 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
     state = jax.eval_shape(trainer.init, key, hp)
     background = ("evaluate",) if in_background(config.program.eval_compile) else ()
     if config.program.chunk_loop == "host":
-        args = host_loop.example_args(trainer, state, hp)
-        chunk = {name: (jax.jit(fn, donate_argnums=donated), args[name])
-                 for name, (fn, donated) in host_loop.pieces(trainer).items()}
+        layout = host_loop.Layout.of(trainer, state, hp)
+        args = host_loop.example_args(trainer, layout, state, hp)
+        # keep_unused: a program whose unused arguments were pruned is called through a slower path
+        chunk = {name: (jax.jit(fn, donate_argnums=donated, keep_unused=True), args[name])
+                 for name, (fn, donated) in host_loop.pieces(trainer, layout).items()}
     else:
         chunk = {"chunk": (jax.jit(trainer.chunk, donate_argnums=(0,)), (state, hp))}
     compiled, seconds = compile_concurrently({
@@ -183,7 +186,7 @@ def _assembled(trainer: Trainer, compiled: dict[str, Any]) -> dict[str, Any]:
     if "chunk" in compiled:
         return {name: compiled[name] for name in PROGRAMS}
     chunk = host_loop.HostLoopChunk(*(compiled[name] for name in host_loop.PIECES),
-                                    iters=trainer.config.program.iters_per_chunk, zeros=host_loop.host_zeros(trainer))
+                                    iters=trainer.config.program.iters_per_chunk, trainer=trainer)
     return {"chunk": chunk, "evaluate": compiled["evaluate"], "init": compiled["init"]}
 
 

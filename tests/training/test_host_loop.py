@@ -7,33 +7,60 @@ import pytest
 
 from tests.helpers import tiny_config
 
+from snntd3_jax.training import host_loop
 from snntd3_jax.training.host_loop import PIECES, HostLoopChunk
 from snntd3_jax.training.programs import OneDevice, SweepMembers, compile_programs, forget_compiled, program_names
 from snntd3_jax.training.trainer import make_train
 
 
+def test_packing_holds_the_small_leaves_as_one_array_per_dtype_and_passes_the_large_ones():
+    tree = {"a": jnp.arange(6.0).reshape(2, 3), "b": (jnp.int32(7), jnp.ones(4, bool)), "c": jnp.float32(2.5),
+            "big": jnp.zeros((host_loop.LARGE,), jnp.float32), "key": jax.random.key(1)}
+    packing = host_loop.Packing.of(tree)
+    assert len(packing.groups) == 3 and len(packing.large) == 2  # float32, int32, bool; the big leaf and the typed key
+    packed, large = jax.jit(packing.packed)(tree)
+    assert sorted(x.shape for x in packed) == [(1,), (4,), (7,)] and len(large) == 2
+    assert [x.shape for x in packing.packed_shapes()] == [x.shape for x in packed]
+    back = jax.jit(packing.unpacked)(packed, large)
+    assert jax.tree.structure(back) == jax.tree.structure(tree)
+    for x, y in zip(jax.tree.leaves(back), jax.tree.leaves(tree)):
+        if jax.dtypes.issubdtype(x.dtype, jax.dtypes.prng_key):
+            x, y = jax.random.key_data(x), jax.random.key_data(y)
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+        assert x.dtype == y.dtype and x.shape == y.shape
+    small, large = packing.split(tree)
+    assert packing.join(small, large)["b"][0] is tree["b"][0]  # split and join move no data
+
+
 def test_the_host_loop_calls_collect_then_learn_per_iteration_with_fresh_sums_each_chunk():
-    calls, seen = [], []
+    calls = []
 
-    def collect(state, sums, hp):
+    class Trainer:  # the one method Layout reads
+        @staticmethod
+        def zero_sums():
+            return jnp.zeros((), jnp.float32), {"episodes": jnp.zeros((), jnp.float32)}
+
+    def pack(small, hp):
+        return (small[0],), (hp,)
+
+    def collect(packed, large, sums, hp):
         calls.append("collect")
-        seen.append(sums)
-        return state + 1, {"episodes": sums["episodes"] + 1}
+        return (packed[0] + 1,), large, (sums[0] + jnp.array([0.0, 1.0]),)
 
-    def learn(state, totals, hp):
+    def learn(packed, large, sums, hp):
         calls.append("learn")
-        return state * 10, totals + hp
+        return (packed[0] * 10,), large, (sums[0] + jnp.array([hp[0], 0.0]),)
 
-    chunk = HostLoopChunk(collect, learn, lambda state, totals, sums: (state, totals, sums["episodes"]), iters=3,
-                          zeros=(np.zeros((), np.float32), {"episodes": np.zeros((), np.float32)}))
-    state, (final, totals, episodes) = chunk(jnp.int32(0), 2.0)
+    def finish(packed, large, sums):
+        return [packed[0]], (sums[0][0], sums[0][1])
+
+    chunk = HostLoopChunk(pack, collect, learn, finish, iters=3, trainer=Trainer())
+    state, (totals, episodes) = chunk({"x": jnp.int32(0)}, jnp.float32(2.0))
     assert calls == ["collect", "learn"] * 3
-    assert int(state) == int(final) == 1110  # (((0 + 1) * 10 + 1) * 10 + 1) * 10
+    assert int(state["x"]) == 1110  # (((0 + 1) * 10 + 1) * 10 + 1) * 10
     assert float(totals) == 6.0 and float(episodes) == 3.0
-    calls.clear()
-    _, (_, totals, episodes) = chunk(state, 2.0)  # a second chunk starts its sums from zero again
+    _, (totals, episodes) = chunk(state, jnp.float32(2.0))  # a second chunk starts its sums from zero again
     assert float(totals) == 6.0 and float(episodes) == 3.0
-    assert all(isinstance(s["episodes"], jax.Array) for s in seen)  # the sums live on the device
 
 
 def test_the_host_loop_compiles_its_pieces_in_place_of_the_chunk_and_only_on_one_device():
