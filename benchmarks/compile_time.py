@@ -72,7 +72,9 @@ LEVERS = {
     "tf32": ("", {"network_precision": "default"}),
     "tf32_no_triton_gemm": ("--xla_gpu_enable_triton_gemm=false", {"network_precision": "default"}),
     # the chunk as two programs per iteration that the host calls in turn, compiled at the same time
+    # (the default on one GPU since 2026-12-24), and as one scanned program (the default before)
     "host_loop": ("", {"chunk_loop": "host"}),
+    "scan_loop": ("", {"chunk_loop": "scan"}),
 }
 
 

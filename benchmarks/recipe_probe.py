@@ -62,8 +62,10 @@ CANDIDATES = {
     # two evaluations on 1,000 fresh targets each reach 0.96 (a first 0.95 holds 0.93-0.95 on
     # new targets); checkpoints by time (every 60 s). The defaults since 2026-12
     "fast": _MANY_ENVS + _NOISE + _TF32 + ["--triton-gemm", "false", "--stop-success", "0.96", "--stop-confirm", "true"],
-    # today's defaults with the chunk as two programs per iteration, compiled at the same time
+    # the defaults with the chunk as two programs per iteration, compiled at the same time (what
+    # `default` does on one GPU since 2026-12-24), and as one scanned program (`default` before)
     "host_loop": ["--chunk-loop", "host"],
+    "scan_loop": ["--chunk-loop", "scan"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
 _NO_TRITON = "--xla_gpu_enable_triton_gemm=false"

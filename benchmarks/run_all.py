@@ -64,6 +64,9 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
     add("--recipe-name", default=None, metavar="NAME",
         help="recipe stage: the results file NAME.json (default recipe), so that another comparison "
              "keeps a table of its own")
+    add("--posture-name", default=None, metavar="NAME",
+        help="posture and following stages: the results files NAME.json and NAME_following.json (default "
+             "posture and following), so that another set of candidates keeps tables of its own")
     add("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
     add("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     add("--peers-ours-options", default="", metavar='"OPTIONS"',

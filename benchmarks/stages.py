@@ -180,13 +180,25 @@ def _policies(args) -> list[str]:
     return [w for policy in (f"release={CHECKPOINT}", *args.candidates) for w in ("--checkpoint", policy)]
 
 
+def posture_name(args) -> str:
+    """posture.json, or --posture-name's."""
+    return getattr(args, "posture_name", None) or "posture"
+
+
+def following_name(args) -> str:
+    """following.json, or --posture-name's NAME_following.json."""
+    return f"{args.posture_name}_following" if getattr(args, "posture_name", None) else "following"
+
+
 def run_posture(args, out: Path) -> None:
     ppo = [w for policy in args.brax_ppo for w in ("--brax-ppo", policy)]
-    run_command(_bench("posture_trap.py", *_policies(args), *ppo, "--json", out / "posture.json"), out, "posture")
+    name = posture_name(args)
+    run_command(_bench("posture_trap.py", *_policies(args), *ppo, "--json", out / f"{name}.json"), out, name)
 
 
 def run_following(args, out: Path) -> None:
-    run_command(_bench("following.py", *_policies(args), "--json", out / "following.json"), out, "following")
+    name = following_name(args)
+    run_command(_bench("following.py", *_policies(args), "--json", out / f"{name}.json"), out, name)
 
 
 def run_broad(args, out: Path) -> None:
@@ -256,9 +268,10 @@ STAGES: dict[str, Stage] = _registry(
     Stage("peers", "peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
           "only when named)", run_peers, peers.render_markdown, headline=headlines.peers, page="peers", opt_in=True),
     Stage("posture", "posture_trap.py: the release (and --candidates, --brax-ppo) on high targets from the elbow-up "
-          "posture and from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, page="posture"),
+          "posture and from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, output=posture_name,
+          page="posture"),
     Stage("following", "following.py: the release (and --candidates) following gliding and jumping targets on MJX",
-          run_following, following.render_markdown, page="posture"),
+          run_following, following.render_markdown, output=following_name, page="posture"),
     Stage("broad", "imu_broad.py: orientation error on BROAD trials (--broad-dir; extras: imu, reference)", run_broad,
           imu_broad.render_markdown, headline=headlines.broad, page="broad"),
 )

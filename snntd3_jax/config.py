@@ -54,7 +54,7 @@ import jax.numpy as jnp
 from flax import struct
 
 LOOP_MODES = ("unroll", "scan")
-CHUNK_LOOPS = ("scan", "host")  # ProgramConfig.chunk_loop
+CHUNK_LOOPS = ("auto", "scan", "host")  # ProgramConfig.chunk_loop
 ACTORS = ("snn", "mlp")
 EVAL_ACTORS = ("online", "target")  # which of TD3's actors a run scores and writes
 RESETS = ("zero", "subtract")
@@ -334,10 +334,13 @@ class ProgramConfig(Section):
     chunk alone); 'upfront', with the others before the first chunk; 'auto' (the default),
     background on a GPU, where the chunks run on the device beside the host's compile, and
     upfront on a CPU, where both would share the same cores."""
-    chunk_loop: str = "scan"
+    chunk_loop: str = "auto"
     """How a chunk's iterations run: 'scan', one compiled program (a lax.scan); 'host', two
     programs per iteration (the env step, the updates) that the host calls in turn, which XLA
-    compiles at the same time on two threads (one device only; snntd3_jax.training.host_loop)."""
+    compiles at the same time on two threads (one device only; snntd3_jax.training.host_loop);
+    'auto' (the default), host on one accelerator, where it compiles about a quarter faster and
+    runs as fast, and scan on a CPU, where each call's overhead is not hidden behind the device,
+    and for sweeps and meshes."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -5,18 +5,18 @@ env step in every env and the gradient updates. XLA compiles that program on one
 on a GPU the env step and the updates are each about half of its compile
 (``benchmarks/compile_parts.py``, docs/learner.md). Here the same iteration is cut in two,
 ``collect`` (the env step, the actor's action, the buffer's write) and ``learn`` (the updates),
-each compiled on its own thread at the same time, and the host calls them in turn
+each compiled on its own thread at the same time (on one GPU the default, ``chunk_loop`` "auto"), and the host calls them in turn
 ``iters_per_chunk`` times; ``pack`` before and ``finish`` after (the state back, the chunk's
 ``ChunkMetrics``) run once per chunk. The calls are dispatched asynchronously, each donating
 its state to the next, so the host waits only once per chunk, for the metrics, as with the
 scanned chunk.
 
-A call costs the host time per array it is given (about 7 us each on an H100 host: 1.5 ms for
-the 203 arrays of the defaults' state, more than the env step), so the pieces do not take the
-state as its pytree: ``Packing`` holds its small leaves as one flat array per dtype and passes
-only the large ones (the replay buffer's columns) as they are, a dozen arrays in all; the
-pieces unpack and pack inside the compiled program, where slicing and concatenating a few MB
-costs microseconds.
+A call costs the host time per array it is given: given the defaults' state as its 203 arrays,
+the pieces ran a chunk 43% slower than the scan on an H100 (benchmarks/pages/compile.md). So
+they do not take the state as its pytree: ``Packing`` holds its small leaves as one flat array
+per dtype and passes only the large ones (the replay buffer's columns) as they are, a dozen
+arrays in all, and the pieces unpack and pack inside the compiled program, where slicing and
+concatenating a few MB costs microseconds; packed, the chunk runs as fast as the scan.
 
 The computation is the scanned chunk's, in the same order: the same keys, the same updates
 (to the rounding of XLA fusing each program on its own), the same metrics.
@@ -147,6 +147,7 @@ def pieces(trainer, layout: Layout) -> dict[str, tuple[Callable, tuple[int, ...]
                 state, totals = trainer.learn_into(state, totals, hp)
             packed, large = s.packed(state)
             return packed, large, acc.packed((totals, episode))[0]
+        piece.__name__ = half  # the program's name in JAX's compile events (benchmarks/compile_time.py)
         return piece
 
     def finish(packed, large, sums):

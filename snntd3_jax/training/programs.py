@@ -3,10 +3,10 @@
 ``compile_programs(trainer, placement)`` traces the trainer's pure functions and compiles
 them ahead of time into ``Programs``: ``init(key, hp) -> state``, ``chunk(state, hp) ->
 (state, metrics)`` (donating the state) and ``evaluate(actor_params, key, hp) -> EvalMetrics``.
-With ``ProgramConfig.chunk_loop`` "host" (one device) the chunk is compiled as smaller programs
-that the host calls per iteration, with a packing step before and after
-(snntd3_jax.training.host_loop); it is called the same way. The placement says where the state
-lives:
+With ``ProgramConfig.chunk_loop`` "host" (or "auto", the default, on one GPU) the chunk is
+compiled as smaller programs that the host calls per iteration, with a packing step before and
+after (snntd3_jax.training.host_loop); it is called the same way. The placement says where the
+state lives:
 
 * ``OneDevice()``: the default device; the executable cache can hold these programs;
 * ``DeviceMesh(mesh)``: the envs split over the mesh's devices and, by default, each replayed
@@ -134,10 +134,17 @@ def _identity(trainer: Trainer, placement: Placement) -> tuple | None:
             str(jax.config.jax_default_matmul_precision), os.environ.get("XLA_FLAGS", ""))
 
 
+def host_loop_for(config, placement: Placement = OneDevice()) -> bool:
+    """Whether ``config``'s chunk runs as host-loop pieces on ``placement`` (``ProgramConfig.chunk_loop``:
+    "host"; "auto" on one device of a backend other than the CPU)."""
+    mode = config.program.chunk_loop
+    return mode == "host" or (mode == "auto" and isinstance(placement, OneDevice) and jax.default_backend() != "cpu")
+
+
 def program_names(config) -> tuple[str, ...]:
     """The programs ``compile_programs`` compiles for ``config`` on one device, in the order they are
-    lowered: the chunk (or, with ``chunk_loop`` "host", its pieces), the evaluation, init."""
-    chunk = tuple(host_loop.PIECES) if config.program.chunk_loop == "host" else ("chunk",)
+    lowered: the chunk (or, for a host-loop chunk, its pieces), the evaluation, init."""
+    chunk = tuple(host_loop.PIECES) if host_loop_for(config) else ("chunk",)
     return chunk + PROGRAMS[1:]
 
 
@@ -153,7 +160,7 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
                             from_cache=True)
     state = jax.eval_shape(trainer.init, key, hp)
     background = ("evaluate",) if in_background(config.program.eval_compile) else ()
-    if config.program.chunk_loop == "host":
+    if host_loop_for(config, placement):
         layout = host_loop.Layout.of(trainer, state, hp)
         args = host_loop.example_args(trainer, layout, state, hp)
         # keep_unused: a program whose unused arguments were pruned is called through a slower path
@@ -296,4 +303,4 @@ class BackgroundProgram:
 
 
 __all__ = ["BackgroundProgram", "DeviceMesh", "OneDevice", "Placement", "Programs", "SweepMembers", "compile_concurrently", "compile_programs",
-           "forget_compiled", "program_names"]
+           "forget_compiled", "host_loop_for", "program_names"]

@@ -512,6 +512,20 @@ def test_recipe_stage_writes_the_file_its_name_says(monkeypatch, tmp_path):
     assert cmd[cmd.index("--cache") + 1] == "cold" and not any(w.startswith("--extra") for w in cmd)
 
 
+def test_posture_and_following_stages_write_the_files_their_name_says(monkeypatch, tmp_path):
+    parse = run_all.build_parser().parse_args
+    plain = parse(["--out", "d"])
+    assert (stages.output_name("posture", plain), stages.output_name("following", plain)) == ("posture", "following")
+    named = parse(["--out", "d", "--posture-name", "posture_trap"])
+    assert (stages.output_name("posture", named), stages.output_name("following", named)) == (
+        "posture_trap", "posture_trap_following")
+    seen = _stage_commands(tmp_path, monkeypatch, "posture", "following",
+                           argv=["--posture-name", "posture_trap", "--candidates", "a=RUN/policy"])
+    assert [name for name, _ in seen] == ["posture_trap", "posture_trap_following"]
+    for name, cmd in seen:
+        assert cmd[cmd.index("--json") + 1] == str(tmp_path / f"{name}.json") and "a=RUN/policy" in cmd
+
+
 def test_recipe_stage_passes_a_shared_cache_and_extra_options_on(monkeypatch, tmp_path):
     (_, cmd), = _stage_commands(tmp_path, monkeypatch, "recipe", argv=["--recipe-cache", "warm",
                                                                        "--recipe-extra=--executable-cache"])

@@ -74,6 +74,17 @@ def test_the_host_loop_compiles_its_pieces_in_place_of_the_chunk_and_only_on_one
         tiny_config(chunk_loop="python")
 
 
+def test_auto_is_the_host_loop_on_one_accelerator_and_the_scan_on_a_cpu_or_for_sweeps(monkeypatch):
+    from snntd3_jax.training import programs
+
+    auto, scan = tiny_config(), tiny_config(chunk_loop="scan")
+    assert auto.program.chunk_loop == "auto"
+    assert jax.default_backend() == "cpu" and not programs.host_loop_for(auto)
+    monkeypatch.setattr(programs.jax, "default_backend", lambda: "gpu")
+    assert programs.host_loop_for(auto) and programs.program_names(auto)[:len(PIECES)] == PIECES
+    assert not programs.host_loop_for(auto, SweepMembers(2)) and not programs.host_loop_for(scan)
+
+
 @pytest.mark.slow  # compiles the programs twice (about a minute on two cores)
 def test_the_host_loop_chunk_equals_the_scanned_chunk():
     results = {}
