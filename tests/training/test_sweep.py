@@ -16,6 +16,7 @@ from snntd3_jax.training.trainer import make_train
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
 
 
+@pytest.mark.slow  # five runs compiled (about a minute on two cores)
 def test_two_by_two_scan_equals_four_single_runs(tmp_path):
     base = tiny_config(eval_every=0)
     configs = members(base, parse_sweep(SPEC))

@@ -144,6 +144,7 @@ def test_configure_for_a_config_sets_its_precision_and_triton_gemms_as_train_py_
         assert done.stdout.split() == [flags, precision]
 
 
+@pytest.mark.slow  # compiles the programs twice (45 s on two cores)
 def test_the_evaluation_compiled_in_the_background_is_the_upfront_one_and_training_does_not_wait(tmp_path):
     import threading
 
