@@ -248,13 +248,18 @@ def elbow_up_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
     """With probability ELBOW_UP_SHARE (u[..., 0] below it), the elbow-up pose nearest
     ``target`` jittered by up to ELBOW_UP_JITTER (u[..., 1:3]) within the joint limits; else,
     or where that pose has a collision flag, ``fallback`` (..., 3), a pose of the task's starts."""
-    pose = elbow_up_qpos(target, xp)
+    up = _jittered(elbow_up_qpos(target, xp), u, xp)
+    use = ((u[..., 0] < ELBOW_UP_SHARE) & _collision_free(up, xp))[..., None]
+    return xp.where(use, up, fallback)
+
+
+def _jittered(pose, u, xp: ModuleType):
+    """An elbow-up ``pose`` (..., 3) with its shoulder and elbow moved by up to ELBOW_UP_JITTER
+    (uniform samples u[..., 1:3]), within the joint limits and the elbow kept up."""
     jitter = (2.0 * u[..., 1:3] - 1.0) * ELBOW_UP_JITTER
     shoulder = xp.minimum(xp.maximum(pose[..., 1] + jitter[..., 0], -SHOULDER_LIMIT), SHOULDER_LIMIT)
     elbow = xp.minimum(xp.maximum(pose[..., 2] + jitter[..., 1], 0.0), ELBOW_LIMIT)
-    up = xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
-    use = ((u[..., 0] < ELBOW_UP_SHARE) & _collision_free(up, xp))[..., None]
-    return xp.where(use, up, fallback)
+    return xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
 
 
 def trap_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
@@ -263,10 +268,7 @@ def trap_start_qpos_from_uniform(u, target, fallback, xp: ModuleType):
     else, or where that pose has a collision flag, ``fallback`` (..., 3), a pose of the task's starts."""
     pose = elbow_up_qpos(target, xp)
     short = xp.sqrt(xp.sum((forward_kinematics(pose, xp)[1] - target) ** 2, axis=-1)) > TRAP_SHORT
-    jitter = (2.0 * u[..., 1:3] - 1.0) * ELBOW_UP_JITTER
-    shoulder = xp.minimum(xp.maximum(pose[..., 1] + jitter[..., 0], -SHOULDER_LIMIT), SHOULDER_LIMIT)
-    elbow = xp.minimum(xp.maximum(pose[..., 2] + jitter[..., 1], 0.0), ELBOW_LIMIT)
-    up = xp.stack([pose[..., 0], shoulder, elbow], axis=-1)
+    up = _jittered(pose, u, xp)
     return xp.where((short & _collision_free(up, xp))[..., None], up, fallback)
 
 
