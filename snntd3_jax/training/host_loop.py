@@ -128,7 +128,8 @@ class Layout:
 def pieces(trainer, layout: Layout) -> dict[str, tuple[Callable, tuple[int, ...]]]:
     """``{name: (function, donated argument positions)}`` of a host-loop chunk's programs.
 
-    ``pack(small, hp) -> (packed state, large, packed hp)``; ``collect`` and ``learn``
+    ``pack(small, hp) -> (packed state, packed hp)`` (``small``: the state's small leaves, as
+    ``Packing.split`` gives them); ``collect`` and ``learn``
     ``(packed state, large, sums, packed hp) -> (packed state, large, sums)``;
     ``finish(packed state, large, sums) -> (small, ChunkMetrics)``.
     """
