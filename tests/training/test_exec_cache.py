@@ -80,11 +80,14 @@ def test_the_file_name_follows_what_the_program_depends_on(monkeypatch):
 
 
 @pytest.mark.slow
-def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tmp_path):
-    """train.py twice, each in its own process (where nothing was lowered before the load)."""
+@pytest.mark.parametrize("chunk_loop, programs", [("scan", 3), ("host", 6)])  # host: four pieces for the chunk
+def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tmp_path, chunk_loop, programs):
+    """train.py twice, each in its own process (where nothing was lowered before the load; XLA's
+    CPU runtime cannot hold a loaded program beside the one it was compiled from)."""
     tiny = ["--preset", "design", "--num-envs", "4", "--hidden", "16", "--timesteps", "2", "--batch-size", "16", "--updates-per-iter", "2",
             "--buffer-size", "256", "--warmup-steps", "16", "--iters-per-chunk", "4", "--total-steps", "48",
-            "--eval-every", "1", "--eval-episodes", "4", "--checkpoint-every", "0", "--episode-length", "20"]
+            "--eval-every", "1", "--eval-episodes", "4", "--checkpoint-every", "0", "--episode-length", "20",
+            "--chunk-loop", chunk_loop]
     env = {**os.environ, "SNNTD3_CACHE_DIR": str(tmp_path / "xla"), "JAX_PLATFORMS": "cpu"}
     runs = []
     for name, seed in (("cold", "1"), ("warm", "1")):
@@ -94,7 +97,7 @@ def test_a_warm_start_in_a_new_process_loads_the_programs_and_trains_the_same(tm
         runs.append((done.stdout, json.loads((tmp_path / name / "summary.json").read_text())))
     (cold_out, cold), (warm_out, warm) = runs
     assert "loaded the compiled programs" not in cold_out and "loaded the compiled programs" in warm_out
-    assert len(list((tmp_path / "xla" / "executables").glob("*.bin"))) == 3
+    assert len(list((tmp_path / "xla" / "executables").glob("*.bin"))) == programs
     # the loaded programs compute what the compiled ones did: the same seed gives the same run
     assert warm["env_steps"] == cold["env_steps"] and np.isfinite(warm["last_eval"]["return_mean"])
     same = ("return_mean", "reached_rate", "held_rate", "final_distance_mm_median")
