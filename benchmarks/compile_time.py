@@ -164,12 +164,6 @@ def _time_runs(config, programs, key, hp, repeats: int, lock: str) -> dict:
             "env_steps_per_s": config.program.iters_per_chunk * config.env.num_envs / timer.median_s}
 
 
-def lowering_order(names: tuple[str, ...], background: bool) -> tuple[str, ...]:
-    """The order ``compile_programs`` lowers ``names`` in: an evaluation compiled in the background
-    after all the others (``CompileEvents.by_program`` labels the lowerings in this order)."""
-    return tuple(n for n in names if n != "evaluate") + ("evaluate",) if background else tuple(names)
-
-
 def worker(args: argparse.Namespace) -> dict:
     """Runs in the child process: compile the programs as train.py does, then time the chunk and an evaluation."""
     import jax
@@ -188,10 +182,9 @@ def worker(args: argparse.Namespace) -> dict:
     events = CompileEvents()
     with events:
         programs = compile_programs(trainer, OneDevice(), key=key, hp=hp, echo=lambda _: None)
-        background = isinstance(programs.evaluate, BackgroundProgram)
-        if background:  # its events too (its compile goes on after the total's clock stopped)
+        if isinstance(programs.evaluate, BackgroundProgram):  # its events too (its compile goes on after the total's clock stopped)
             programs.evaluate.future.result()
-    stages = events.by_program(lowering_order(program_names(config), background))
+    stages = events.by_program(program_names(config))  # in the order they were lowered
     pieces = {name: stages["compile_s"].pop(name) for name in PIECES if name in stages["compile_s"]}
     if pieces:  # a host-loop chunk: its pieces compile at the same time, so the chunk's is the longest
         stages["compile_s"]["chunk"] = max(pieces.values())

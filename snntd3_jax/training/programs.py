@@ -143,9 +143,10 @@ def host_loop_for(config, placement: Placement = OneDevice()) -> bool:
 
 def program_names(config) -> tuple[str, ...]:
     """The programs ``compile_programs`` compiles for ``config`` on one device, in the order they are
-    lowered: the chunk (or, for a host-loop chunk, its pieces), the evaluation, init."""
+    lowered: the chunk (or, for a host-loop chunk, its pieces), the evaluation, init; an evaluation
+    compiled in the background (``in_background``) after all the others."""
     chunk = tuple(host_loop.PIECES) if host_loop_for(config) else ("chunk",)
-    return chunk + PROGRAMS[1:]
+    return chunk + (("init", "evaluate") if in_background(config.program.eval_compile) else PROGRAMS[1:])
 
 
 def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
@@ -157,9 +158,10 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
         if all(program is not None for program in loaded.values()):
             echo(f"loaded the compiled programs from the executable cache {cache.directory}")
             return Programs(trainer, placement, **_assembled(trainer, loaded), compile_s=time.perf_counter() - start,
-                            from_cache=True)
+                            from_cache=True)  # a host-loop chunk finds its layout in the first state it is given
     state = jax.eval_shape(trainer.init, key, hp)
     background = ("evaluate",) if in_background(config.program.eval_compile) else ()
+    layout = None
     if host_loop_for(config, placement):
         layout = host_loop.Layout.of(trainer, state, hp)
         args = host_loop.example_args(trainer, layout, state, hp)
@@ -185,15 +187,15 @@ def _one_device(trainer, placement, key, hp, cache, echo) -> Programs:
                 program.on_ready = functools.partial(store, name)  # once the first call has it
             else:
                 store(name, program)
-    return Programs(trainer, placement, **_assembled(trainer, compiled), compile_s=seconds)
+    return Programs(trainer, placement, **_assembled(trainer, compiled, layout), compile_s=seconds)
 
 
-def _assembled(trainer: Trainer, compiled: dict[str, Any]) -> dict[str, Any]:
+def _assembled(trainer: Trainer, compiled: dict[str, Any], layout: host_loop.Layout | None = None) -> dict[str, Any]:
     """``{init, chunk, evaluate}`` from the compiled programs by name (a host-loop chunk from its pieces)."""
     if "chunk" in compiled:
         return {name: compiled[name] for name in PROGRAMS}
     chunk = host_loop.HostLoopChunk(*(compiled[name] for name in host_loop.PIECES),
-                                    iters=trainer.config.program.iters_per_chunk, trainer=trainer)
+                                    iters=trainer.config.program.iters_per_chunk, trainer=trainer, layout=layout)
     return {"chunk": chunk, "evaluate": compiled["evaluate"], "init": compiled["init"]}
 
 

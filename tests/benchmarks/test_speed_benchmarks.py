@@ -181,10 +181,3 @@ def test_a_recipe_run_splits_the_process_wall_clock_at_the_runs_own(monkeypatch,
     assert row["before_run_s"] == pytest.approx(0.2, abs=0.08) and row["after_run_s"] == pytest.approx(0.2, abs=0.08)
     assert row["before_run_s"] + row["run_wall_s"] + row["after_run_s"] == pytest.approx(row["process_wall_s"], abs=0.05)
 
-
-def test_a_background_evaluation_is_labelled_as_lowered_last():
-    names = ("chunk", "evaluate", "init")
-    assert compile_time.lowering_order(names, background=False) == names
-    assert compile_time.lowering_order(names, background=True) == ("chunk", "init", "evaluate")
-    pieces = ("pack", "collect", "learn", "finish", "evaluate", "init")
-    assert compile_time.lowering_order(pieces, background=True)[-2:] == ("init", "evaluate")

@@ -66,6 +66,9 @@ def test_the_host_loop_calls_collect_then_learn_per_iteration_with_fresh_sums_ea
 def test_the_host_loop_compiles_its_pieces_in_place_of_the_chunk_and_only_on_one_device():
     assert program_names(tiny_config()) == ("chunk", "evaluate", "init")
     assert program_names(tiny_config(chunk_loop="host")) == (*PIECES, "evaluate", "init")
+    # an evaluation compiled in the background is lowered after all the others (compile_time.py labels by this order)
+    assert program_names(tiny_config(eval_compile="background")) == ("chunk", "init", "evaluate")
+    assert program_names(tiny_config(chunk_loop="host", eval_compile="background"))[-2:] == ("init", "evaluate")
     config = tiny_config(chunk_loop="host")
     with pytest.raises(ValueError, match="chunk_loop 'host' runs on one device"):
         compile_programs(make_train(config), SweepMembers(2), key=jax.random.split(jax.random.PRNGKey(0), 2),
