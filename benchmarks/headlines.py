@@ -149,8 +149,12 @@ def recipe(data: dict) -> list[Headline]:
 
 
 def peers(data) -> list[Headline]:
-    """Per call, our SAN's time to 0.95 against the fastest Brax contender's."""
-    from benchmarks.peers import LABELS
+    """Per call, our SAN's time to 0.95 against the fastest Brax contender's.
+
+    A call in which no peer reached 0.95 gives a lower bound (its budget over our time); it meets
+    the target, and ranks with the calls where a peer finished, only if every Brax peer raced in it,
+    since the target is against the best peer."""
+    from benchmarks.peers import BRAX, LABELS
 
     out = []
     for call in data if isinstance(data, list) else [data]:
@@ -162,17 +166,23 @@ def peers(data) -> list[Headline]:
         done = [r for r in rivals if r.get("success")]
         best = min(done, key=lambda r: r["success"]["wall_s"]) if done else None
         mine = ours["success"]["wall_s"] if ours.get("success") else None
-        label = LABELS.get(best["name"], best["name"]) if best else "no peer"
         if mine is not None and best is not None:
-            theirs = best["success"]["wall_s"]
+            label, theirs = LABELS.get(best["name"], best["name"]), best["success"]["wall_s"]
             value = f"{mine:.0f} s / {theirs:.0f} s ({label}): " + (
                 f"ours {theirs / mine:.2f}x sooner" if mine <= theirs else f"{label} {mine / theirs:.2f}x sooner")
             out.append(Headline("peers", value, -theirs / mine, theirs >= 5 * mine))
             continue
-        value = (f"{mine:.0f} s" if mine is not None else "not reached") + f" / {label} " + (
-            f"{best['success']['wall_s']:.0f} s" if best else f"none in {call['budget_s']:.0f} s")
-        sooner = call["budget_s"] / mine if mine is not None and best is None else 0.0  # at least this much sooner
-        out.append(Headline("peers", value, -sooner, mine is not None and best is None and sooner >= 5))
+        names = " and ".join(LABELS.get(r["name"], r["name"]) for r in rivals)
+        every_peer = set(BRAX) <= {r["name"] for r in rivals}
+        if mine is None:
+            theirs = f"{best['success']['wall_s']:.0f} s ({LABELS.get(best['name'], best['name'])})" if best else (
+                f"{names} not in {call['budget_s']:.0f} s")
+            out.append(Headline("peers", f"not reached / {theirs}", INF))
+            continue
+        sooner = call["budget_s"] / mine  # at least this much sooner
+        value = f"{mine:.0f} s / {names} not in {call['budget_s']:.0f} s: ours >= {sooner:.1f}x sooner" + (
+            "" if every_peer else " (not every peer raced)")
+        out.append(Headline("peers", value, -sooner if every_peer else 1e6 - sooner, every_peer and sooner >= 5))
     return out
 
 

@@ -521,6 +521,15 @@ def _overrides(run: dict) -> str:
     return changed or ("defaults" if run["name"] in OURS else "published")
 
 
+def _portable(command: str) -> str:
+    """``command`` with the folder of its output files written as DIR, as run_all's pages write it."""
+    words = shlex.split(command)
+    for i, word in enumerate(words[:-1]):
+        if word in ("--json", "--plot"):
+            words[i + 1] = f"DIR/{Path(words[i + 1]).name}"
+    return " ".join(words)
+
+
 def render_markdown(data) -> str:
     """The comparison table (one block per call, each with its own SAN reference) and the sweeps."""
     lines = []
@@ -528,7 +537,7 @@ def render_markdown(data) -> str:
         runs = call["runs"]
         reference = next((r for r in runs if r["name"] == "snn" and "error" not in r), None)
         lines += [f"{call['date']}, {call.get('card', '')}, budget {call['budget_s']:.0f} s wall-clock (compile included):",
-                  "", "    " + call["command"], "",
+                  "", "    " + _portable(call["command"]), "",
                   "| contender | settings | time to 0.95 reached and held, or best within budget | env steps then "
                   "| env steps/s | compile | time / SAN's | card |",
                   "| --- | --- | --- | ---: | ---: | ---: | ---: | --- |"]

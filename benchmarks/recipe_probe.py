@@ -66,6 +66,7 @@ CANDIDATES = {
     # `default` does on one GPU since 2026-12-24), and as one scanned program (`default` before)
     "host_loop": ["--chunk-loop", "host"],
     "scan_loop": ["--chunk-loop", "scan"],
+    "scan_loop_256": ["--num-envs", "256", "--chunk-loop", "scan"],  # `default_256`'s baseline, the same way
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
 _NO_TRITON = "--xla_gpu_enable_triton_gemm=false"

@@ -68,6 +68,9 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
         help="posture and following stages: the results files NAME.json and NAME_following.json (default "
              "posture and following), so that another set of candidates keeps tables of its own")
     add("--peers-contenders", nargs="+", default=["snn", "mlp", "brax_ppo", "brax_sac"])
+    add("--peers-name", default=None, metavar="NAME",
+        help="peers stage: the results files NAME.json and NAME.png (default peers), so that a race of "
+             "other contenders keeps a table of its own")
     add("--peers-budget-s", type=float, default=600, help="peers stage: wall-clock per contender, compile included")
     add("--peers-ours-options", default="", metavar='"OPTIONS"',
         help="peers stage: train.py options for our contenders instead of the defaults")

@@ -150,12 +150,18 @@ def run_scan(args, out: Path) -> None:
                        "--warmup-steps", 0, "--json", out / f"{name}.json"), out, name)
 
 
+def peers_name(args) -> str:
+    """peers.json, or --peers-name's."""
+    return getattr(args, "peers_name", None) or "peers"
+
+
 def run_peers(args, out: Path) -> None:
+    name = peers_name(args)
     run_command(_bench("peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
                        "--matmul-precision", args.peers_matmul_precision, "--peer-triton-gemm", args.peers_triton_gemm,
                        "--eval-interval-s", args.peers_eval_interval_s, *(["--sweep"] if args.peers_sweep else []),
                        *([f"--ours-options={args.peers_ours_options}"] if args.peers_ours_options else []),
-                       "--json", out / "peers.json", "--plot", out / "peers.png"), out, "peers")
+                       "--json", out / f"{name}.json", "--plot", out / f"{name}.png"), out, name)
 
 
 def recipe_name(args) -> str:
@@ -266,7 +272,8 @@ STAGES: dict[str, Stage] = _registry(
           "candidates (--recipe-candidates; only when named)", run_recipe, recipe_probe.render_markdown,
           headline=headlines.recipe, output=recipe_name, page="recipe", opt_in=True),
     Stage("peers", "peers.py: SAN, MLP, Brax PPO and SAC to 0.95 under one wall-clock budget each (extra: brax; "
-          "only when named)", run_peers, peers.render_markdown, headline=headlines.peers, page="peers", opt_in=True),
+          "only when named)", run_peers, peers.render_markdown, headline=headlines.peers, output=peers_name, page="peers",
+          opt_in=True),
     Stage("posture", "posture_trap.py: the release (and --candidates, --brax-ppo) on high targets from the elbow-up "
           "posture and from rest", run_posture, posture_trap.render_markdown, headline=headlines.posture, output=posture_name,
           page="posture"),

@@ -343,6 +343,8 @@ def test_peers_table_carries_the_stored_numbers(stored):
     rows = {line.split(" | ")[0].strip("| "): line for line in text.splitlines() if line.startswith("| ")}
     assert "**50 s** to 0.95" in rows["snntd3_jax SAN (TD3)"]
     assert "2.00x" in rows["Brax PPO"] and "learning_rate=0.0003" in rows["Brax PPO"]
+    local = {**stored["peers"], "command": "python benchmarks/peers.py --budget-s 9 --json /tmp/x1/peers.json --plot /tmp/x1/p.png"}
+    assert "    python benchmarks/peers.py --budget-s 9 --json DIR/peers.json --plot DIR/p.png\n" in report.render_block("peers", local)
 
 
 def test_peers_runs_only_when_named():
@@ -446,6 +448,29 @@ def test_peers_headline_is_the_ratio_to_the_fastest_brax_peer(stored):
     next(r for r in slower["runs"] if r["name"] == "snn")["success"]["wall_s"] = 150.0
     (head,) = headlines.peers(slower)
     assert head.value == "150 s / 100 s (Brax PPO): Brax PPO 1.50x sooner" and head.rank == pytest.approx(-100 / 150)
+
+
+def test_peers_headline_without_a_finished_peer_is_a_bound_that_meets_only_against_every_peer(stored):
+    ours = next(r for r in stored["peers"]["runs"] if r["name"] == "snn")
+    sac = {"name": "brax_sac", "success": None, "best": {"held_rate": 0.949}}
+    ppo = {**sac, "name": "brax_ppo"}
+    only_sac = {**stored["peers"], "budget_s": 240.0, "runs": [ours, sac]}
+    (head,) = headlines.peers(only_sac)  # SAC's miss says nothing of PPO, the faster peer
+    assert head.value == "50 s / Brax SAC not in 240 s: ours >= 4.8x sooner (not every peer raced)" and not head.met
+    finished = [(h, {"date": "2026-12-25"}) for h in headlines.peers([stored["peers"], only_sac])]
+    assert headlines.best(finished)["peers"][0].value.startswith("50 s / 100 s (Brax PPO)")
+    (head,) = headlines.peers({**only_sac, "budget_s": 300.0, "runs": [ours, ppo, sac]})
+    assert head.value == "50 s / Brax PPO and Brax SAC not in 300 s: ours >= 6.0x sooner" and head.met
+    (head,) = headlines.peers({**only_sac, "runs": [{**ours, "success": None}, sac]})
+    assert head.value == "not reached / Brax SAC not in 240 s" and not head.met
+
+
+def test_peers_stage_writes_the_file_its_name_says(tmp_path, monkeypatch):
+    parse = run_all.build_parser().parse_args
+    assert stages.output_name("peers", parse(["--out", "d"])) == "peers"
+    ((name, cmd),) = _stage_commands(tmp_path, monkeypatch, "peers", argv=["--peers-name", "peers_sac"])
+    assert name == "peers_sac" and cmd[cmd.index("--json") + 1] == str(tmp_path / "peers_sac.json")
+    assert cmd[cmd.index("--plot") + 1] == str(tmp_path / "peers_sac.png")
 
 
 def test_env_solver_stage_runs_the_cg_variant(stored, tmp_path, monkeypatch):
