@@ -73,6 +73,7 @@ def test_train_then_evaluate_cli(trained_run, tmp_path):
     assert figures["episodes"] == 4 and figures["exec_time_ms_median"] > 0
 
 
+@pytest.mark.slow  # a CLI run of evaluate.py (38 s on two cores); start poses: tests/envs/test_start_poses.py
 def test_evaluate_from_wide_start_poses(trained_run, tmp_path):
     out, _ = trained_run
     result = tmp_path / "wide.json"
@@ -310,6 +311,7 @@ def test_non_finite_training_stops_and_keeps_the_last_good_checkpoint(tmp_path):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow  # a CLI replay (28 s on two cores); the replay itself: tests/imu/test_replay.py
 def test_evaluate_imu_replay_cli(trained_run, tmp_path):
     run_dir, _ = trained_run
     out = tmp_path / "imu.json"

@@ -39,6 +39,7 @@ def test_a_stream_that_never_appears_ends_after_the_timeout(capsys):
     assert time.monotonic() - tic < 30  # the policy's loading included
 
 
+@pytest.mark.slow  # a live CLI run to SIGTERM (41 s on two cores); the stream: tests/imu/test_live.py
 def test_live_run_until_sigterm_writes_json_plot_and_view(tmp_path):
     pytest.importorskip("pylsl")
     sender = subprocess.Popen([sys.executable, "-m", "snntd3_jax.imu.stream", "synthetic", "--holds", "6", "--speed", "2",

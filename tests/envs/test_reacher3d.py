@@ -84,6 +84,7 @@ def _rollout(env, state, actions):
     return out
 
 
+@pytest.mark.slow  # compiles a rollout of its own (30 s on two cores)
 def test_ground_flag_fires_when_driven_into_the_floor(mjx_env):
     state = mjx_env.reset_to([0.0, 0.0, 0.0], np.zeros(3), [0.1, 0.0, 0.15])
     states = _rollout(mjx_env, state, [[0.0, 1.0, 0.0]] * 100)  # shoulder pitched down at full torque
@@ -94,6 +95,7 @@ def test_ground_flag_fires_when_driven_into_the_floor(mjx_env):
     assert int(states[-1].metrics.ground_steps) == int(ground.sum())
 
 
+@pytest.mark.slow  # compiles the env with the sensor (33 s on two cores)
 def test_touch_sensor_only_when_asked_for(mjx_env):
     pressed = [[0.0, 1.0, 0.0]] * 60  # fingertip pushed into the floor
     with_sensor = envs.Reacher3D(sensors=True)

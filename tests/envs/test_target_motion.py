@@ -62,6 +62,7 @@ def test_fixed_target_is_constant_within_an_episode():
     np.testing.assert_array_equal(mocap, targets)
 
 
+@pytest.mark.slow  # a rollout of jumps (18 s on two cores)
 def test_jumps_change_the_target_inside_the_shell():
     env = Reacher3D(episode_length=STEPS + 10, target_motion="jumps", dwell_steps=(20, 40))
     reset_target = np.asarray(jax.jit(env.reset)(jax.random.PRNGKey(0)).target)
@@ -141,6 +142,7 @@ def test_bad_target_motion_options():
         tiny_config(target_motion="spiral")
 
 
+@pytest.mark.slow  # compiles a trainer (21 s on two cores)
 def test_trainer_with_gliding_targets_runs_a_chunk_and_evaluates_on_fixed_ones():
     from snntd3_jax.training.trainer import make_train
 

@@ -189,6 +189,7 @@ def test_actor_normalises_its_input_and_the_update_does_not_learn_the_statistics
     assert not np.allclose(state.actor_params["params"]["fc1"]["kernel"], variables["params"]["fc1"]["kernel"])
 
 
+@pytest.mark.slow  # compiles and checkpoints a trainer (35 s on two cores)
 def test_trainer_collects_statistics_and_checkpoints_them(tmp_path):
     config = tiny_config(obs_normalization=True)
     trainer = make_train(config)
