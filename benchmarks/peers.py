@@ -527,7 +527,7 @@ def _portable(command: str) -> str:
     for i, word in enumerate(words[:-1]):
         if word in ("--json", "--plot"):
             words[i + 1] = f"DIR/{Path(words[i + 1]).name}"
-    return " ".join(words)
+    return shlex.join(words)
 
 
 def render_markdown(data) -> str:
