@@ -23,7 +23,7 @@ import dataclasses
 import json
 from pathlib import Path
 from types import ModuleType
-from typing import Callable
+from typing import Any, Callable
 
 from benchmarks import (
     classic_step, cli_runs, compile_parts, compile_time, energy_table, env_profile, env_throughput, env_variants, exec_time,
@@ -115,6 +115,20 @@ def run_throughput(args, out: Path) -> None:
                        "--iters-per-chunk", args.iters_per_chunk, "--json", out / "throughput.json"), out, "throughput")
 
 
+def _named(option: str, default: str) -> Callable[[Any], str]:
+    """The results file stem of a stage whose run_all option ``--OPTION`` names it (``default``
+    without it), so that another comparison keeps a table of its own."""
+    def name(args) -> str:
+        return getattr(args, option, None) or default
+    name.__doc__ = f"{default}.json, or --{option.replace('_', '-')}'s."
+    return name
+
+
+peers_name = _named("peers_name", "peers")
+recipe_name = _named("recipe_name", "recipe")
+posture_name = _named("posture_name", "posture")
+
+
 def compile_name(args) -> str:
     """compile.json, compile_concurrent.json, or --compile-name's: another set of levers keeps a table of its own."""
     return args.compile_name or ("compile_concurrent" if args.compile_concurrent else "compile")
@@ -150,11 +164,6 @@ def run_scan(args, out: Path) -> None:
                        "--warmup-steps", 0, "--json", out / f"{name}.json"), out, name)
 
 
-def peers_name(args) -> str:
-    """peers.json, or --peers-name's."""
-    return getattr(args, "peers_name", None) or "peers"
-
-
 def run_peers(args, out: Path) -> None:
     name = peers_name(args)
     run_command(_bench("peers.py", "--contenders", *args.peers_contenders, "--budget-s", args.peers_budget_s,
@@ -162,10 +171,6 @@ def run_peers(args, out: Path) -> None:
                        "--eval-interval-s", args.peers_eval_interval_s, *(["--sweep"] if args.peers_sweep else []),
                        *([f"--ours-options={args.peers_ours_options}"] if args.peers_ours_options else []),
                        "--json", out / f"{name}.json", "--plot", out / f"{name}.png"), out, name)
-
-
-def recipe_name(args) -> str:
-    return args.recipe_name or "recipe"
 
 
 def run_recipe(args, out: Path) -> None:
@@ -184,11 +189,6 @@ def run_sim2sim(args, out: Path) -> None:
 def _policies(args) -> list[str]:
     """--checkpoint options for the release and run_all's --candidates, in that order."""
     return [w for policy in (f"release={CHECKPOINT}", *args.candidates) for w in ("--checkpoint", policy)]
-
-
-def posture_name(args) -> str:
-    """posture.json, or --posture-name's."""
-    return getattr(args, "posture_name", None) or "posture"
 
 
 def following_name(args) -> str:
