@@ -96,7 +96,8 @@ def run_one(name: str, options: list[str], seed: int, budget: float, out: Path, 
     s = json.loads(summary_path.read_text())
     first = s.get("first_success")
     row.update(compile_s=s["compile_s"], train_s=s["train_s"], eval_s=s["eval_s"], run_wall_s=s["wall_s"],
-               **{name: s[name] for name in ("setup_s", "init_s", "write_s", "eval_compile_s") if name in s},
+               **{name: s[name] for name in ("setup_s", "init_s", "write_s", "eval_compile_s", "prepare_s", "hooks_s",
+                                                 "hooks_s_each", "unclocked_s") if name in s},
                env_steps=s["env_steps"], device=s["device"], last_eval=s["last_eval"],
                # outside the run: imports, the device's start and the checks before it; the plot and exit after
                **({"before_run_s": s["started_unix"] - launched, "after_run_s": exited - s["ended_unix"]}
@@ -114,7 +115,10 @@ def _rest_of_run(row: dict) -> str:
     rest = row["run_wall_s"] - row["compile_s"] - row["train_s"] - row["eval_s"]
     if "setup_s" not in row:
         return f"{rest:.1f} s"
-    return f"{rest:.1f} s ({row['setup_s']:.1f}, {row['init_s']:.1f}, {row['write_s']:.1f})"
+    parts = f"{row['setup_s']:.1f}, {row['init_s']:.1f}, {row['write_s']:.1f}"
+    if row.get("unclocked_s") is not None:  # runs since the programs' preparation and the hooks were clocked
+        parts += f"; {row['prepare_s']:.1f}, {row['hooks_s']:.1f}, {row['unclocked_s']:.1f}"
+    return f"{rest:.1f} s ({parts})"
 
 
 def _outside_run(row: dict) -> str:
@@ -151,7 +155,7 @@ def render_markdown(data: dict) -> str:
                      f"{r['eval_s']:.1f} s", _rest_of_run(r), _outside_run(r)])
     header = ["candidate", "seed", "cache", "process wall, start to exit", "compile", "training", "0.95 at (run wall)",
               "env steps then", "env steps at exit", "last evaluation reached / held", "evaluations",
-              "rest of the run (setup, init, writes)", "outside the run (before, after)"]
+              "rest of the run (setup, init, writes; preparing the programs, hooks, unclocked)", "outside the run (before, after)"]
     align = "lrlrrrrrrlrrr"
     if any("host" in r for r in data["rows"]):  # rows gathered on several hosts say which
         header.insert(0, "host")

@@ -42,6 +42,7 @@ class Run:
     wall_start: float
     echo: Callable[[str], None] = print
     stop_reason: str | None = None
+    hook_seconds: dict[str, float] = dataclasses.field(default_factory=dict)  # by hook class: see _call_hooks
 
     @property
     def chunk(self) -> int:
@@ -102,8 +103,7 @@ def run(programs: Programs, state, hooks: Sequence[Hook], config: TrainConfig, *
                time.perf_counter() if wall_start is None else wall_start, echo)
     try:
         with _stop_on_signals(run_):
-            for hook in hooks:
-                hook.start(run_)
+            _call_hooks(run_, hooks, "start")
             _check_budget(run_, "already spent")  # a resumed run whose budget is spent trains no more
             chunks_here = 0
             while run_.chunk < config.total_chunks and run_.stop_reason is None:
@@ -111,14 +111,25 @@ def run(programs: Programs, state, hooks: Sequence[Hook], config: TrainConfig, *
                     break
                 report = _one_chunk(run_)
                 chunks_here += 1
-                for hook in hooks:
-                    hook.after_chunk(run_, report)
-            for hook in hooks:
-                hook.finish(run_)
+                _call_hooks(run_, hooks, "after_chunk", report)
+            _call_hooks(run_, hooks, "finish")
     finally:
         for hook in hooks:
             hook.close()
     return run_
+
+
+def _call_hooks(run_: Run, hooks: Sequence[Hook], method: str, *args) -> None:
+    """Calls ``method`` of each hook in turn, adding to ``run_.phases["hooks_s"]`` the seconds they
+    take beyond what they clock themselves (evaluations in ``meta["eval_s"]``, files in
+    ``phases["write_s"]``), and each hook's share to ``run_.hook_seconds`` by its class name."""
+    for hook in hooks:
+        start, clocked = time.perf_counter(), run_.meta.get("eval_s", 0.0) + run_.phases.get("write_s", 0.0)
+        getattr(hook, method)(run_, *args)
+        spent = time.perf_counter() - start - (run_.meta.get("eval_s", 0.0) + run_.phases.get("write_s", 0.0) - clocked)
+        run_.phases["hooks_s"] = run_.phases.get("hooks_s", 0.0) + spent
+        name = type(hook).__name__
+        run_.hook_seconds[name] = run_.hook_seconds.get(name, 0.0) + spent
 
 
 def _one_chunk(run_: Run) -> ChunkReport:

@@ -372,8 +372,9 @@ class Checkpointer(Hook):
                 self._save(run)
 
     def finish(self, run: Run) -> None:
-        if run.chunk != run.meta["saved_chunk"]:
-            self._save(run)
+        if run.chunk != run.meta["saved_chunk"]:  # a run stopped by a hook: its last chunk was not known as final
+            with timed(run.phases, "write_s"):
+                self._save(run)
 
 
 __all__ = [

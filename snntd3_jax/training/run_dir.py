@@ -38,6 +38,8 @@ from snntd3_jax.training.programs import BackgroundProgram, DeviceMesh, OneDevic
 from snntd3_jax.training.tfevents import EventWriter
 from snntd3_jax.training.trainer import make_train
 
+# summary.json's clocked parts of a run's wall clock; what is in none of them is its unclocked_s
+CLOCKED = ("setup_s", "prepare_s", "compile_s", "init_s", "train_s", "eval_s", "write_s", "hooks_s")
 BEST_POLICY = "policy_best"  # the actor of the best evaluation so far, beside policy/ (the last one)
 # What a run writes into its directory; ``earlier_run`` and ``clear_run`` look for these alone.
 RUN_OUTPUTS = ("config.json", "log.csv", "summary.json", "learning_curve.png", "checkpoints", "tensorboard",
@@ -60,8 +62,8 @@ def clear_run(run_dir: str | Path) -> None:
 class RunFiles(Hook):
     """At the end: the final policy, the summary and the learning curve."""
 
-    def __init__(self, run_dir: Path, background: Background):
-        self.run_dir, self.background = run_dir, background
+    def __init__(self, run_dir: Path, background: Background, fresh: bool = True):
+        self.run_dir, self.background, self.fresh = run_dir, background, fresh
         self.summary: dict[str, Any] | None = None
 
     def finish(self, run_: Run) -> None:
@@ -90,6 +92,9 @@ class RunFiles(Hook):
         self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
         summary["wall_s"] = run_.wall_s()
+        summary["hooks_s_each"] = dict(run_.hook_seconds)
+        # the run's wall clock in none of its clocked parts (a resumed run's totals include earlier processes)
+        summary["unclocked_s"] = summary["wall_s"] - sum(summary.get(k) or 0.0 for k in CLOCKED) if self.fresh else None
         # the run's clock on the host's: what a process timed from outside spent before and after it
         summary["ended_unix"] = time.time()
         summary["started_unix"] = summary["ended_unix"] - summary["wall_s"]
@@ -134,7 +139,10 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
             echo(f"executable cache: not used with {mesh.devices.size} devices (one device only)")
             executable_cache = None
         phases = {"setup_s": time.perf_counter() - wall_start, "init_s": 0.0, "write_s": 0.0}
+        start = time.perf_counter()
         programs = compile_programs(trainer, placement, key=key, hp=hp, cache=executable_cache, echo=echo)
+        # compile_programs' time beyond its compile: the shapes traced before, the executables stored after
+        phases["prepare_s"] = time.perf_counter() - start - programs.compile_s
         with timed(phases, "init_s"):
             state = jax.block_until_ready(programs.init(key, hp))
         meta: dict[str, Any] = {}
@@ -150,7 +158,7 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
              f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; {compiled} "
              f"on {mesh.devices.size} x {jax.devices()[0].device_kind}")
-        hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard)
+        hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard, fresh=resume_step is None)
         checkpointer = next((h for h in hooks if isinstance(h, Checkpointer)), None)
         run(programs, state, hooks, config, hp=hp, meta=meta, echo=echo, max_chunks=max_chunks,
             wall_start=wall_start, phases=phases)
@@ -186,11 +194,11 @@ def _resume_step(checkpoints: RunCheckpoints, config: TrainConfig, echo: Callabl
 
 
 def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bool, background: Background,
-           tensorboard) -> tuple[list[Hook], Any]:
+           tensorboard, fresh: bool = True) -> tuple[list[Hook], Any]:
     """The hooks of a run in ``run_dir``, in the order they run, and the one that writes the summary."""
     if not primary:  # another host of a multi-host run: its part of every program and of orbax's collective saves
         return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
-    files = RunFiles(run_dir, background)
+    files = RunFiles(run_dir, background, fresh)
     hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
              CsvLog(run_dir, resume, background, tensorboard), Progress(run_dir), Checkpointer(checkpoints), files]
     return hooks, files

@@ -549,6 +549,9 @@ def test_posture_and_following_stages_write_the_files_their_name_says(monkeypatc
     assert [name for name, _ in seen] == ["posture_trap", "posture_trap_following"]
     for name, cmd in seen:
         assert cmd[cmd.index("--json") + 1] == str(tmp_path / f"{name}.json") and "a=RUN/policy" in cmd
+    assert "--seed" not in seen[1][1]  # following.py's own episodes unless a seed is given
+    (_, cmd), = _stage_commands(tmp_path, monkeypatch, "following", argv=["--following-seed", "4343"])
+    assert cmd[cmd.index("--seed") + 1] == "4343"
 
 
 def test_recipe_stage_passes_a_shared_cache_and_extra_options_on(monkeypatch, tmp_path):
@@ -578,6 +581,8 @@ def test_recipe_table_accounts_for_the_run_outside_training(stored):
     assert "| 3.0 s | 7.0 s (1.0, 0.5, 2.0) | 8.0 s |" in text  # evaluations, the rest with its parts, outside
     older = {k: v for k, v in row.items() if k not in ("setup_s", "init_s", "write_s")}
     assert "| 3.0 s | 7.0 s | 8.0 s |" in report.render_block("recipe", {**stored["recipe"], "rows": [older]})
+    newer = {**row, "prepare_s": 0.4, "hooks_s": 1.5, "unclocked_s": 0.6}  # runs that clock these too
+    assert "| 7.0 s (1.0, 0.5, 2.0; 0.4, 1.5, 0.6) |" in report.render_block("recipe", {**stored["recipe"], "rows": [newer]})
 
 
 def test_scan_stage_with_a_candidate_takes_its_config_and_a_file_of_its_own(monkeypatch, tmp_path):

@@ -21,3 +21,28 @@ def test_a_resumed_run_whose_budget_is_spent_trains_no_more_chunks():
     more = config.replace(time_budget_s=0.2)  # resumed with a larger budget: trains until it is spent
     finished = run(programs, 0, [], more, meta={"chunk": 3, "train_s": 0.15}, echo=lambda line: None)
     assert len(calls) == 1 and finished.chunk == 4 and finished.meta["train_s"] >= 0.2
+
+
+def test_the_hooks_time_beyond_their_own_clocks_is_counted_by_hook():
+    import time
+
+    from snntd3_jax.training.driver import Hook, timed
+
+    class Slow(Hook):  # 0.03 s of its own work, 0.02 s of it clocked as a write
+        def after_chunk(self, run_, report):
+            time.sleep(0.01)
+            with timed(run_.phases, "write_s"):
+                time.sleep(0.02)
+
+    class Quick(Hook):
+        pass
+
+    programs, calls = fake_programs([0.0])
+    config = tiny_config()
+    finished = run(programs, 0, [Slow(), Quick()], config, echo=lambda line: None)
+    chunks = len(calls)
+    assert chunks == config.total_chunks > 1
+    assert finished.phases["write_s"] >= 0.02 * chunks
+    # only the unclocked 0.01 s per chunk is the hooks' own, and it is Slow's
+    assert 0.01 * chunks <= finished.phases["hooks_s"] < 0.01 * chunks + 0.015
+    assert finished.hook_seconds["Slow"] >= 0.01 * chunks > finished.hook_seconds["Quick"]

@@ -24,7 +24,8 @@ HELD = dict(success_radius=1.0, episode_length=60, iters_per_chunk=30, eval_ever
 def test_a_confirmed_success_stops_the_run_after_two_evaluations(tmp_path):
     # every evaluation episode reaches and holds, so the first evaluation and its confirmation
     # both succeed and the run stops there
-    config = tiny_config(**HELD, stop_success=0.9, stop_confirm=True, total_steps=4 * 30 * 6)
+    config = tiny_config(**HELD, stop_success=0.9, stop_confirm=True, total_steps=4 * 30 * 6,
+                         checkpoint_every=0, checkpoint_every_s=1e9)  # no checkpoint but the last
     lines = []
     summary = run_training(config, tmp_path / "run", echo=lines.append)
     assert summary["chunks"] == 1 and summary["first_success"]["chunk"] == 1
@@ -34,6 +35,9 @@ def test_a_confirmed_success_stops_the_run_after_two_evaluations(tmp_path):
     assert confirm["final_distance_mm_median"] != summary["first_success"]["final_distance_mm_median"]
     assert any("in both evaluations" in line for line in lines)
     assert json.loads((tmp_path / "run" / "summary.json").read_text())["first_success"]["confirm"] == confirm
+    # the stop came from a hook, so the last checkpoint is written at the end: clocked as a write
+    assert (tmp_path / "run" / "checkpoints" / "1").is_dir()
+    assert summary["hooks_s_each"]["Checkpointer"] < 0.02 < summary["write_s"]
 
 
 def test_without_the_option_no_confirmation_runs(tmp_path):

@@ -8,7 +8,7 @@ import pytest
 from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import Background
 from snntd3_jax.training.programs import forget_compiled
-from snntd3_jax.training.run_dir import run_training
+from snntd3_jax.training.run_dir import CLOCKED, run_training
 
 
 def test_a_failed_background_write_raises_on_the_loops_thread():
@@ -65,7 +65,11 @@ def test_tensorboard_opens_off_the_loop_and_the_summary_accounts_for_the_wall_cl
     assert len(steps) == summary["chunks"] and written[-1] == ("closed", -1)
     parts = ("setup_s", "compile_s", "init_s", "train_s", "eval_s", "write_s")
     assert all(summary[name] > 0 for name in parts)
-    assert sum(summary[name] for name in parts) <= summary["wall_s"] + 0.05
+    assert summary["prepare_s"] >= 0 and summary["hooks_s"] > 0  # the programs' shapes; the progress line, the log
+    assert set(summary["hooks_s_each"]) >= {"Evaluator", "CsvLog", "Progress", "RunFiles"}
+    # every clocked part is in the wall clock once, and little of it is in none
+    assert summary["unclocked_s"] == pytest.approx(summary["wall_s"] - sum(summary[name] for name in CLOCKED))
+    assert -0.01 < summary["unclocked_s"] < 0.05 * summary["wall_s"] + 0.1, summary
     assert summary["write_s"] > 0.01  # the checkpoint and the policies, at least
 
 
