@@ -10,8 +10,9 @@ and cannot be swept. Each group is ``compile_programs(trainer, SweepMembers(n))`
 one driver with the sweep's hooks.
 
 Writes into the output directory: ``sweep.csv`` (one row per member), ``sweep_log.csv``
-(per chunk and member), ``sweep.png``, ``sweep.json``, and ``best/`` (the best member's
-policy, in the format ``evaluate.py`` reads).
+(per chunk and member), ``sweep.png``, ``sweep.json``, ``best/`` (the best member's
+policy, in the format ``evaluate.py`` reads) and ``members/g<group>m<member>/``, every member's
+policy (its row of sweep.csv in its info).
 """
 
 from __future__ import annotations
@@ -271,9 +272,17 @@ def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], 
     best_row, best_config, best_learner = max(
         results, key=lambda r: (r[0]["finite"], min(r[0]["reached_rate"], r[0]["held_rate"]), -r[0]["final_distance_mm_median"]))
     export_policy(out_dir / "best", best_config, best_learner.actor(best_config.run.eval_actor), info={"sweep_row": best_row})
+    for row, config, learner in results:  # every member, so that any can be scored beside the best
+        export_policy(out_dir / "members" / member_name(row), config, learner.actor(config.run.eval_actor),
+                      info={"sweep_row": row})
     write_text_atomic(out_dir / "sweep.json", json.dumps({"sweep": sweep, "rows": rows, "best": best_row}, indent=2) + "\n")
     _plot(rows, sweep, out_dir / "sweep.png")
     echo(f"best member {best_row}: policy in {out_dir / 'best'}")
+
+
+def member_name(row: dict[str, Any]) -> str:
+    """The folder of a member's policy under ``members/``: its group and index, ``g0m3``."""
+    return f"g{row['group']}m{row['member']}"
 
 
 def summary_table(rows: list[dict[str, Any]], config_keys: list[str]) -> str:

@@ -10,7 +10,7 @@ import pytest
 from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import EVAL_SEED_OFFSET
 from snntd3_jax.policy.loader import load_policy
-from snntd3_jax.training.sweep import SweepError, members, parse_sweep, run_sweep
+from snntd3_jax.training.sweep import SweepError, member_name, members, parse_sweep, run_sweep
 from snntd3_jax.training.trainer import make_train
 
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
@@ -52,6 +52,9 @@ def test_two_by_two_scan_equals_four_single_runs(tmp_path):
     best = json.loads((tmp_path / "sweep" / "sweep.json").read_text())["best"]
     policy = load_policy(tmp_path / "sweep" / "best")
     assert policy.config.run.seed == best["seed"] and policy.config.hyper.actor_lr == pytest.approx(best["actor_lr"])
+    for config, row in zip(configs, result.rows):  # every member's policy, by its group and index
+        member = load_policy(tmp_path / "sweep" / "members" / member_name(row))
+        assert (member.config.run.seed, member.config.hyper.actor_lr) == (config.run.seed, config.hyper.actor_lr)
 
 
 def test_sweep_spec_errors():
