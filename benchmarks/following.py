@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
             row = {"policy": label, "motion": motion,
                    **summarise(errors, round(args.settle_s / 0.01), policy.config.env.success_radius)}
             rows.append(row)
-            print(f"  {label} {motion}: error median {row['error_mm_median']:.1f} mm, p95 {row['error_mm_p95']:.1f} mm, "
+            print(f"  {label} {motion}: error median {row['error_mm_median']:.2f} mm, p95 {row['error_mm_p95']:.1f} mm, "
                   f"within 5 mm {row['within_radius_share']:.3f}", file=sys.stderr, flush=True)
     results = {"checkpoints": {label: str(path) for label, path in args.checkpoint}, "episodes": args.episodes,
                "steps": args.steps, "settle_s": args.settle_s, "seed": args.seed, "rows": rows, "host": platform.node()}
@@ -109,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def render_markdown(data: dict) -> str:
     """One row per policy and motion: the tracking error and the share of time within the radius."""
-    rows = [[r["policy"], r["motion"], fixed(r["error_mm_median"], ".1f", " mm"), fixed(r["error_mm_p95"], ".1f", " mm"),
+    rows = [[r["policy"], r["motion"], fixed(r["error_mm_median"], ".2f", " mm"), fixed(r["error_mm_p95"], ".1f", " mm"),
              fixed(r["within_radius_share"], ".3f")] for r in data["rows"]]
     table = markdown_table(["policy", "target motion", "tracking error, median", "p95", "share of time within 5 mm"],
                            rows, align="llrrr")

@@ -84,6 +84,9 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
     add("--sim2sim-checkpoint", default=CHECKPOINT, help=f"sim2sim stage: the policy ({CHECKPOINT})")
     add("--candidates", nargs="+", default=[], metavar="LABEL=PATH",
         help="posture and following stages: policies to score beside the release, in the same call")
+    add("--following-seed", type=int, default=None, metavar="N",
+        help="following stage: the seed of its episodes (following.py's default otherwise), so that a "
+             "candidate picked on one set of episodes is scored on others")
     add("--brax-ppo", nargs="+", default=[], metavar="LABEL=FILE",
         help="posture stage: Brax PPO policies that the peers stage wrote (peers/brax_ppo.policy.npz)")
     add("--broad-dir", default=None,

@@ -204,7 +204,9 @@ def run_posture(args, out: Path) -> None:
 
 def run_following(args, out: Path) -> None:
     name = following_name(args)
-    run_command(_bench("following.py", *_policies(args), "--json", out / f"{name}.json"), out, name)
+    seed = getattr(args, "following_seed", None)
+    run_command(_bench("following.py", *_policies(args), *(("--seed", seed) if seed is not None else ()),
+                       "--json", out / f"{name}.json"), out, name)
 
 
 def run_broad(args, out: Path) -> None:

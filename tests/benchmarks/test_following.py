@@ -21,7 +21,7 @@ def test_the_table_names_policy_motion_and_the_three_figures():
             "rows": [{"policy": "release", "motion": "glides", "error_mm_median": 2.4, "error_mm_p95": 43.0,
                       "within_radius_share": 0.746, "steps_scored": 1600}]}
     text = following.render_markdown(data)
-    assert "| release | glides | 2.4 mm | 43.0 mm | 0.746 |" in text and "8 MJX episodes of 3 s" in text
+    assert "| release | glides | 2.40 mm | 43.0 mm | 0.746 |" in text and "8 MJX episodes of 3 s" in text
 
 
 def test_bad_sizes_are_refused_before_any_work(capsys):
