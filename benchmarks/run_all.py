@@ -87,6 +87,8 @@ def _stage_options(parser: argparse.ArgumentParser) -> None:
     add("--following-seed", type=int, default=None, metavar="N",
         help="following stage: the seed of its episodes (following.py's default otherwise), so that a "
              "candidate picked on one set of episodes is scored on others")
+    add("--following-episodes", type=int, default=None, metavar="N",
+        help="following stage: episodes per motion and policy (following.py's default otherwise)")
     add("--brax-ppo", nargs="+", default=[], metavar="LABEL=FILE",
         help="posture stage: Brax PPO policies that the peers stage wrote (peers/brax_ppo.policy.npz)")
     add("--broad-dir", default=None,

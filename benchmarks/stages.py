@@ -204,8 +204,10 @@ def run_posture(args, out: Path) -> None:
 
 def run_following(args, out: Path) -> None:
     name = following_name(args)
-    seed = getattr(args, "following_seed", None)
-    run_command(_bench("following.py", *_policies(args), *(("--seed", seed) if seed is not None else ()),
+    given = [(flag, value) for flag, value in (("--seed", getattr(args, "following_seed", None)),
+                                               ("--episodes", getattr(args, "following_episodes", None)))
+             if value is not None]
+    run_command(_bench("following.py", *_policies(args), *(w for pair in given for w in pair),
                        "--json", out / f"{name}.json"), out, name)
 
 

@@ -550,8 +550,9 @@ def test_posture_and_following_stages_write_the_files_their_name_says(monkeypatc
     for name, cmd in seen:
         assert cmd[cmd.index("--json") + 1] == str(tmp_path / f"{name}.json") and "a=RUN/policy" in cmd
     assert "--seed" not in seen[1][1]  # following.py's own episodes unless a seed is given
-    (_, cmd), = _stage_commands(tmp_path, monkeypatch, "following", argv=["--following-seed", "4343"])
-    assert cmd[cmd.index("--seed") + 1] == "4343"
+    (_, cmd), = _stage_commands(tmp_path, monkeypatch, "following", argv=["--following-seed", "4343",
+                                                                          "--following-episodes", "1024"])
+    assert cmd[cmd.index("--seed") + 1] == "4343" and cmd[cmd.index("--episodes") + 1] == "1024"
 
 
 def test_recipe_stage_passes_a_shared_cache_and_extra_options_on(monkeypatch, tmp_path):
