@@ -204,11 +204,12 @@ def run_posture(args, out: Path) -> None:
 
 def run_following(args, out: Path) -> None:
     name = following_name(args)
-    given = [(flag, value) for flag, value in (("--seed", getattr(args, "following_seed", None)),
-                                               ("--episodes", getattr(args, "following_episodes", None)))
-             if value is not None]
-    run_command(_bench("following.py", *_policies(args), *(w for pair in given for w in pair),
-                       "--json", out / f"{name}.json"), out, name)
+    given = []  # following.py's own episodes unless run_all was given others
+    if args.following_seed is not None:
+        given += ["--seed", args.following_seed]
+    if args.following_episodes is not None:
+        given += ["--episodes", args.following_episodes]
+    run_command(_bench("following.py", *_policies(args), *given, "--json", out / f"{name}.json"), out, name)
 
 
 def run_broad(args, out: Path) -> None:

@@ -123,10 +123,13 @@ def _call_hooks(run_: Run, hooks: Sequence[Hook], method: str, *args) -> None:
     """Calls ``method`` of each hook in turn, adding to ``run_.phases["hooks_s"]`` the seconds they
     take beyond what they clock themselves (evaluations in ``meta["eval_s"]``, files in
     ``phases["write_s"]``), and each hook's share to ``run_.hook_seconds`` by its class name."""
+    def clocked() -> float:  # what the hooks clock themselves so far
+        return run_.meta.get("eval_s", 0.0) + run_.phases.get("write_s", 0.0)
+
     for hook in hooks:
-        start, clocked = time.perf_counter(), run_.meta.get("eval_s", 0.0) + run_.phases.get("write_s", 0.0)
+        start, before = time.perf_counter(), clocked()
         getattr(hook, method)(run_, *args)
-        spent = time.perf_counter() - start - (run_.meta.get("eval_s", 0.0) + run_.phases.get("write_s", 0.0) - clocked)
+        spent = time.perf_counter() - start - (clocked() - before)
         run_.phases["hooks_s"] = run_.phases.get("hooks_s", 0.0) + spent
         name = type(hook).__name__
         run_.hook_seconds[name] = run_.hook_seconds.get(name, 0.0) + spent

@@ -62,9 +62,12 @@ def clear_run(run_dir: str | Path) -> None:
 class RunFiles(Hook):
     """At the end: the final policy, the summary and the learning curve."""
 
-    def __init__(self, run_dir: Path, background: Background, fresh: bool = True):
-        self.run_dir, self.background, self.fresh = run_dir, background, fresh
+    def __init__(self, run_dir: Path, background: Background):
+        self.run_dir, self.background = run_dir, background
         self.summary: dict[str, Any] | None = None
+
+    def start(self, run_: Run) -> None:
+        self.fresh = run_.chunk == 0  # a resumed run's totals include the earlier processes'
 
     def finish(self, run_: Run) -> None:
         start = time.perf_counter()
@@ -93,7 +96,7 @@ class RunFiles(Hook):
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
         summary["wall_s"] = run_.wall_s()
         summary["hooks_s_each"] = dict(run_.hook_seconds)
-        # the run's wall clock in none of its clocked parts (a resumed run's totals include earlier processes)
+        # the run's wall clock in none of its clocked parts (none for a resumed run)
         summary["unclocked_s"] = summary["wall_s"] - sum(summary.get(k) or 0.0 for k in CLOCKED) if self.fresh else None
         # the run's clock on the host's: what a process timed from outside spent before and after it
         summary["ended_unix"] = time.time()
@@ -158,7 +161,7 @@ def run_training(config: TrainConfig, run_dir: str | Path, resume: bool = False,
         echo(f"{config.network.actor} actor, {config.env.num_envs} envs, {config.total_chunks} chunks of "
              f"{config.program.iters_per_chunk} iterations x {config.td3.updates_per_iter} updates; {compiled} "
              f"on {mesh.devices.size} x {jax.devices()[0].device_kind}")
-        hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard, fresh=resume_step is None)
+        hooks, files = _hooks(run_dir, checkpoints, resume, primary, background, tensorboard)
         checkpointer = next((h for h in hooks if isinstance(h, Checkpointer)), None)
         run(programs, state, hooks, config, hp=hp, meta=meta, echo=echo, max_chunks=max_chunks,
             wall_start=wall_start, phases=phases)
@@ -194,11 +197,11 @@ def _resume_step(checkpoints: RunCheckpoints, config: TrainConfig, echo: Callabl
 
 
 def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bool, background: Background,
-           tensorboard, fresh: bool = True) -> tuple[list[Hook], Any]:
+           tensorboard) -> tuple[list[Hook], Any]:
     """The hooks of a run in ``run_dir``, in the order they run, and the one that writes the summary."""
     if not primary:  # another host of a multi-host run: its part of every program and of orbax's collective saves
         return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
-    files = RunFiles(run_dir, background, fresh)
+    files = RunFiles(run_dir, background)
     hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
              CsvLog(run_dir, resume, background, tensorboard), Progress(run_dir), Checkpointer(checkpoints), files]
     return hooks, files

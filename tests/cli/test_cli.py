@@ -242,7 +242,8 @@ def test_interrupted_and_resumed_run_equals_uninterrupted(tmp_path, straight_run
     config = straight_run[1]
     run_training(config, tmp_path / "split", echo=lambda s: None, max_chunks=1)
     assert RunCheckpoints(tmp_path / "split", read_only=True).latest_step() == 1
-    run_training(config, tmp_path / "split", resume=True, echo=lambda s: None)
+    resumed = run_training(config, tmp_path / "split", resume=True, echo=lambda s: None)
+    assert resumed["unclocked_s"] is None  # its totals include the first process's
     assert_same_run(tmp_path / "split", straight_run)
     # and the released-policy path loads the same actor
     np.testing.assert_array_equal(
