@@ -11,8 +11,10 @@ one driver with the sweep's hooks.
 
 Writes into the output directory: ``sweep.csv`` (one row per member), ``sweep_log.csv``
 (per chunk and member), ``sweep.png``, ``sweep.json``, ``best/`` (the best member's
-policy, in the format ``evaluate.py`` reads) and ``members/g<group>m<member>/``, every member's
-policy (its row of sweep.csv in its info).
+policy, in the format ``evaluate.py`` reads), ``members/g<group>m<member>/``, every member's
+policy (its row of sweep.csv in its info), and ``members/g<group>m<member>_best/``, every
+member's actor of its best evaluation (what a single run's ``policy_best/`` is; that
+evaluation in its info).
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from snntd3_jax.files import write_text_atomic
 from snntd3_jax.policy.files import export_policy
 from snntd3_jax.training import runtime
 from snntd3_jax.training.driver import ChunkReport, Hook, Run, run, timed
-from snntd3_jax.training.hooks import eval_key
+from snntd3_jax.training.hooks import eval_key, score
 from snntd3_jax.training.programs import Programs, SweepMembers, compile_programs
 from snntd3_jax.training.trainer import make_train
 
@@ -153,6 +155,28 @@ class MemberEvaluator(Hook):
         report.evaluation = {"members": self.last}
 
 
+class MemberBest(Hook):
+    """Every member's actor of its best evaluation so far (``hooks.score``, as a single run's
+    ``BestPolicy``), kept on the host: ``best[i]`` is (the evaluation, the actor) or None before
+    the first. The actors are small (a few hundred kB a member), so they are fetched only for
+    the members that an evaluation improved, and written with the results at the end."""
+
+    def __init__(self, size: int):
+        self.best: list[tuple[dict[str, Any], Any] | None] = [None] * size
+
+    def after_chunk(self, run_: Run, report: ChunkReport) -> None:
+        evals = (report.evaluation or {}).get("members")
+        if evals is None:
+            return
+        records = [dict(jax.tree.map(lambda x: x[i], evals).summary(), chunk=report.chunk,
+                        env_steps=int(report.metrics.env_steps[i])) for i in range(len(self.best))]
+        better = [i for i, r in enumerate(records) if self.best[i] is None or score(r) > score(self.best[i][0])]
+        if better:
+            actors = jax.device_get(run_.policy_params())  # every member's, one transfer
+            for i in better:
+                self.best[i] = (records[i], jax.tree.map(lambda x: np.array(x[i]), actors))
+
+
 class MemberLog(Hook):
     """``sweep_log.csv`` rows per chunk and member, the progress line, the members' last returns and
     finiteness (a member that became non-finite is reported, the others go on)."""
@@ -191,6 +215,7 @@ class MemberLog(Hook):
 class SweepResult:
     rows: list[dict[str, Any]]  # one per member, as in sweep.csv
     learners: list[Any]  # each member's final LearnerState (on the host), in the rows' order
+    best: list[tuple[dict[str, Any], Any] | None]  # each member's best evaluation and its actor (MemberBest)
 
 
 def _compile_groups(configs: list[TrainConfig], echo) -> list[tuple[Programs, list[TrainConfig]]]:
@@ -216,13 +241,13 @@ def _compile_groups(configs: list[TrainConfig], echo) -> list[tuple[Programs, li
 
 
 def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, sweep: dict[str, list], echo) -> list[tuple]:
-    """Trains one group; returns (row, config, host learner) per member."""
+    """Trains one group; returns (row, config, host learner, best evaluation and actor) per member."""
     keys, hp = member_keys(configs), stack_hyperparams(configs)
     start = time.perf_counter()
     state = jax.block_until_ready(programs.init(keys, hp))
     evaluator = MemberEvaluator(jnp.stack([eval_key(c) for c in configs]))
-    member_log = MemberLog(log, g, len(configs))
-    done = run(programs, state, [evaluator, member_log], configs[0], hp=hp, echo=echo)
+    member_log, member_best = MemberLog(log, g, len(configs)), MemberBest(len(configs))
+    done = run(programs, state, [evaluator, member_best, member_log], configs[0], hp=hp, echo=echo)
     group_wall = time.perf_counter() - start  # init, chunks and evaluations; compile is apart
     host_learners = jax.device_get(done.state.learner)
     out = []
@@ -234,7 +259,7 @@ def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, swee
                    final_return=float(member_log.returns[i]), finite=bool(member_log.finite[i]),
                    wall_clock_s=round(group_wall, 2), train_s=round(done.meta["train_s"], 2),
                    eval_s=round(done.meta.get("eval_s", 0.0), 2), compile_s=round(programs.compile_s, 2))
-        out.append((row, config, jax.tree.map(lambda x: x[i], host_learners)))
+        out.append((row, config, jax.tree.map(lambda x: x[i], host_learners), member_best.best[i]))
     return out
 
 
@@ -255,13 +280,13 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
         for g, (programs, group) in enumerate(groups):
             results += _run_group(g, programs, group, log, sweep, echo)
             log_file.flush()
-    rows = [row for row, _, _ in results]
+    rows = [row for row, *_ in results]
     _write_results(out_dir, sweep, results, echo)
-    return SweepResult(rows=rows, learners=[learner for _, _, learner in results])
+    return SweepResult(rows=rows, learners=[r[2] for r in results], best=[r[3] for r in results])
 
 
 def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], echo) -> None:
-    rows = [row for row, _, _ in results]
+    rows = [row for row, *_ in results]
     fields = list(sweep) + ["reached_rate", "held_rate", "final_distance_mm_median", "final_return", "finite",
                             "wall_clock_s", "train_s", "eval_s", "compile_s", "group", "member"]
     with open(out_dir / "sweep.csv", "w", newline="") as f:
@@ -269,12 +294,16 @@ def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], 
         writer.writeheader()
         writer.writerows(rows)
     echo(summary_table(rows, [k for k in sweep if k != "seed"]))
-    best_row, best_config, best_learner = max(
+    best_row, best_config, best_learner, _ = max(
         results, key=lambda r: (r[0]["finite"], min(r[0]["reached_rate"], r[0]["held_rate"]), -r[0]["final_distance_mm_median"]))
     export_policy(out_dir / "best", best_config, best_learner.actor(best_config.run.eval_actor), info={"sweep_row": best_row})
-    for row, config, learner in results:  # every member, so that any can be scored beside the best
+    for row, config, learner, best in results:  # every member, so that any can be scored beside the best
         export_policy(out_dir / "members" / member_name(row), config, learner.actor(config.run.eval_actor),
                       info={"sweep_row": row})
+        if best is not None:
+            record, actor = best
+            export_policy(out_dir / "members" / f"{member_name(row)}_best", config, actor,
+                          info={"best_eval": record, "sweep_row": row})
     write_text_atomic(out_dir / "sweep.json", json.dumps({"sweep": sweep, "rows": rows, "best": best_row}, indent=2) + "\n")
     _plot(rows, sweep, out_dir / "sweep.png")
     echo(f"best member {best_row}: policy in {out_dir / 'best'}")

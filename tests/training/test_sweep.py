@@ -55,6 +55,13 @@ def test_two_by_two_scan_equals_four_single_runs(tmp_path):
     for config, row in zip(configs, result.rows):  # every member's policy, by its group and index
         member = load_policy(tmp_path / "sweep" / "members" / member_name(row))
         assert (member.config.run.seed, member.config.hyper.actor_lr) == (config.run.seed, config.hyper.actor_lr)
+    for best, row in zip(result.best, result.rows):  # and every member's best evaluation, with its actor
+        record, actor = best
+        written = load_policy(tmp_path / "sweep" / "members" / f"{member_name(row)}_best")
+        assert json.loads((tmp_path / "sweep" / "members" / f"{member_name(row)}_best" / "policy.json").read_text())[
+            "info"]["best_eval"]["chunk"] == record["chunk"]
+        for a, b in zip(jax.tree.leaves(written.params), jax.tree.leaves(actor)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_sweep_spec_errors():
@@ -71,3 +78,34 @@ def test_sweep_spec_errors():
 def test_shape_keys_split_into_groups():
     configs = members(tiny_config(), parse_sweep("hidden=8,16 seed=0,1"))
     assert len({c.program_identity() for c in configs}) == 2
+
+
+def _member_evals(held_per_member, episodes=4):
+    """EvalMetrics with a member axis: member i holds (and reaches) held_per_member[i] of the episodes."""
+    from snntd3_jax.policy.evaluation import EvalMetrics
+
+    flags = np.array([[e < round(h * episodes) for e in range(episodes)] for h in held_per_member])
+    zeros = np.zeros(flags.shape, np.float32)
+    return EvalMetrics(reached=flags, held=flags, final_distance=zeros + 1e-3, min_distance=zeros, episode_return=zeros,
+                       collision_steps=zeros)
+
+
+def test_each_members_best_actor_is_the_one_of_its_best_evaluation():
+    from types import SimpleNamespace
+
+    from snntd3_jax.training.sweep import MemberBest
+
+    hook = MemberBest(2)
+    # per chunk: the members' held rates and an actor whose leaf tells the chunk and the member
+    held = {1: (0.25, 0.5), 2: (0.75, 0.25), 3: (0.5, 0.5), 4: (None, None)}  # chunk 4: no evaluation
+    for chunk, rates in held.items():
+        actors = {"w": np.array([[chunk * 10.0], [chunk * 10.0 + 1]])}  # member axis first, as in a sweep
+        run_ = SimpleNamespace(policy_params=lambda a=actors: a)
+        report = SimpleNamespace(chunk=chunk, metrics=SimpleNamespace(env_steps=np.array([chunk * 100] * 2)),
+                                 evaluation=None if rates[0] is None else {"members": _member_evals(rates)})
+        hook.after_chunk(run_, report)
+    (first_eval, first_actor), (second_eval, second_actor) = hook.best
+    assert (first_eval["chunk"], first_eval["held_rate"], first_eval["env_steps"]) == (2, 0.75, 200)
+    assert first_actor["w"].tolist() == [20.0]  # member 0's row of chunk 2's actors
+    assert (second_eval["chunk"], second_eval["held_rate"]) == (1, 0.5)  # later ties and drops do not replace it
+    assert second_actor["w"].tolist() == [11.0]
