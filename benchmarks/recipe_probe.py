@@ -67,6 +67,12 @@ CANDIDATES = {
     "host_loop": ["--chunk-loop", "host"],
     "scan_loop": ["--chunk-loop", "scan"],
     "scan_loop_256": ["--num-envs", "256", "--chunk-loop", "scan"],  # `default_256`'s baseline, the same way
+    # the learner, for the training's seconds (the updates bound them): each transition replayed
+    # 8 times instead of 16, by half the updates per iteration or by twice the envs per update;
+    # and the same 16 replays in half the updates of twice the batch (fewer, larger kernels)
+    "replays8": ["--updates-per-iter", "2"],
+    "envs2048": ["--num-envs", "2048", "--batch-size", "4096", "--updates-per-iter", "4"],
+    "batch8192": ["--batch-size", "8192", "--updates-per-iter", "2"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
 _NO_TRITON = "--xla_gpu_enable_triton_gemm=false"

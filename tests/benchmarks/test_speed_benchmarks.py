@@ -70,6 +70,11 @@ def test_recipe_candidates_are_valid_train_options():
     assert (last.env.num_envs, last.td3.n_step, last.network.critic_layer_norm, last.network.obs_normalization) == (
         1024, 3, True, True)
     assert last.td3.exploration_range and last.network.critic_hidden_sizes == (512, 512)
+    replays = {}  # each transition's replays: updates per iteration x batch / envs
+    for name in ("default", "replays8", "envs2048", "batch8192"):
+        c = train.config_from_args(train.build_parser().parse_args(probe.CANDIDATES[name]))
+        replays[name] = c.td3.updates_per_iter * c.td3.batch_size / c.env.num_envs
+    assert replays == {"default": 16, "replays8": 8, "envs2048": 8, "batch8192": 16}
     with pytest.raises(SystemExit):
         probe.main(["--candidate", "no_such_recipe"])
 
