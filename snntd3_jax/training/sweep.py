@@ -212,6 +212,16 @@ class MemberLog(Hook):
 
 
 @dataclasses.dataclass
+class MemberResult:
+    """One member after its group's training."""
+
+    row: dict[str, Any]  # its row of sweep.csv
+    config: TrainConfig
+    learner: Any  # its final LearnerState, on the host
+    best: tuple[dict[str, Any], Any] | None  # its best evaluation and that evaluation's actor (MemberBest)
+
+
+@dataclasses.dataclass
 class SweepResult:
     rows: list[dict[str, Any]]  # one per member, as in sweep.csv
     learners: list[Any]  # each member's final LearnerState (on the host), in the rows' order
@@ -240,8 +250,9 @@ def _compile_groups(configs: list[TrainConfig], echo) -> list[tuple[Programs, li
     return compiled
 
 
-def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, sweep: dict[str, list], echo) -> list[tuple]:
-    """Trains one group; returns (row, config, host learner, best evaluation and actor) per member."""
+def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, sweep: dict[str, list],
+               echo) -> list[MemberResult]:
+    """Trains one group; returns its members' results."""
     keys, hp = member_keys(configs), stack_hyperparams(configs)
     start = time.perf_counter()
     state = jax.block_until_ready(programs.init(keys, hp))
@@ -259,7 +270,7 @@ def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, swee
                    final_return=float(member_log.returns[i]), finite=bool(member_log.finite[i]),
                    wall_clock_s=round(group_wall, 2), train_s=round(done.meta["train_s"], 2),
                    eval_s=round(done.meta.get("eval_s", 0.0), 2), compile_s=round(programs.compile_s, 2))
-        out.append((row, config, jax.tree.map(lambda x: x[i], host_learners), member_best.best[i]))
+        out.append(MemberResult(row, config, jax.tree.map(lambda x: x[i], host_learners), member_best.best[i]))
     return out
 
 
@@ -280,13 +291,13 @@ def run_sweep(base: TrainConfig, spec: str, out_dir: str | Path, echo: Callable[
         for g, (programs, group) in enumerate(groups):
             results += _run_group(g, programs, group, log, sweep, echo)
             log_file.flush()
-    rows = [row for row, *_ in results]
     _write_results(out_dir, sweep, results, echo)
-    return SweepResult(rows=rows, learners=[r[2] for r in results], best=[r[3] for r in results])
+    return SweepResult(rows=[r.row for r in results], learners=[r.learner for r in results],
+                       best=[r.best for r in results])
 
 
-def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], echo) -> None:
-    rows = [row for row, *_ in results]
+def _write_results(out_dir: Path, sweep: dict[str, list], results: list[MemberResult], echo) -> None:
+    rows = [r.row for r in results]
     fields = list(sweep) + ["reached_rate", "held_rate", "final_distance_mm_median", "final_return", "finite",
                             "wall_clock_s", "train_s", "eval_s", "compile_s", "group", "member"]
     with open(out_dir / "sweep.csv", "w", newline="") as f:
@@ -294,16 +305,17 @@ def _write_results(out_dir: Path, sweep: dict[str, list], results: list[tuple], 
         writer.writeheader()
         writer.writerows(rows)
     echo(summary_table(rows, [k for k in sweep if k != "seed"]))
-    best_row, best_config, best_learner, _ = max(
-        results, key=lambda r: (r[0]["finite"], min(r[0]["reached_rate"], r[0]["held_rate"]), -r[0]["final_distance_mm_median"]))
-    export_policy(out_dir / "best", best_config, best_learner.actor(best_config.run.eval_actor), info={"sweep_row": best_row})
-    for row, config, learner, best in results:  # every member, so that any can be scored beside the best
-        export_policy(out_dir / "members" / member_name(row), config, learner.actor(config.run.eval_actor),
-                      info={"sweep_row": row})
-        if best is not None:
-            record, actor = best
-            export_policy(out_dir / "members" / f"{member_name(row)}_best", config, actor,
-                          info={"best_eval": record, "sweep_row": row})
+    top = max(results, key=lambda r: (r.row["finite"], min(r.row["reached_rate"], r.row["held_rate"]),
+                                      -r.row["final_distance_mm_median"]))
+    best_row = top.row
+    export_policy(out_dir / "best", top.config, top.learner.actor(top.config.run.eval_actor), info={"sweep_row": best_row})
+    for r in results:  # every member, so that any can be scored beside the best
+        export_policy(out_dir / "members" / member_name(r.row), r.config, r.learner.actor(r.config.run.eval_actor),
+                      info={"sweep_row": r.row})
+        if r.best is not None:
+            record, actor = r.best
+            export_policy(out_dir / "members" / f"{member_name(r.row)}_best", r.config, actor,
+                          info={"best_eval": record, "sweep_row": r.row})
     write_text_atomic(out_dir / "sweep.json", json.dumps({"sweep": sweep, "rows": rows, "best": best_row}, indent=2) + "\n")
     _plot(rows, sweep, out_dir / "sweep.png")
     echo(f"best member {best_row}: policy in {out_dir / 'best'}")

@@ -2,6 +2,7 @@
 
 import csv
 import json
+from types import SimpleNamespace
 
 import jax
 import numpy as np
@@ -9,8 +10,9 @@ import pytest
 
 from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import EVAL_SEED_OFFSET
+from snntd3_jax.policy.evaluation import EvalMetrics
 from snntd3_jax.policy.loader import load_policy
-from snntd3_jax.training.sweep import SweepError, member_name, members, parse_sweep, run_sweep
+from snntd3_jax.training.sweep import MemberBest, SweepError, member_name, members, parse_sweep, run_sweep
 from snntd3_jax.training.trainer import make_train
 
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
@@ -82,8 +84,6 @@ def test_shape_keys_split_into_groups():
 
 def _member_evals(held_per_member, episodes=4):
     """EvalMetrics with a member axis: member i holds (and reaches) held_per_member[i] of the episodes."""
-    from snntd3_jax.policy.evaluation import EvalMetrics
-
     flags = np.array([[e < round(h * episodes) for e in range(episodes)] for h in held_per_member])
     zeros = np.zeros(flags.shape, np.float32)
     return EvalMetrics(reached=flags, held=flags, final_distance=zeros + 1e-3, min_distance=zeros, episode_return=zeros,
@@ -91,10 +91,6 @@ def _member_evals(held_per_member, episodes=4):
 
 
 def test_each_members_best_actor_is_the_one_of_its_best_evaluation():
-    from types import SimpleNamespace
-
-    from snntd3_jax.training.sweep import MemberBest
-
     hook = MemberBest(2)
     # per chunk: the members' held rates and an actor whose leaf tells the chunk and the member
     held = {1: (0.25, 0.5), 2: (0.75, 0.25), 3: (0.5, 0.5), 4: (None, None)}  # chunk 4: no evaluation
