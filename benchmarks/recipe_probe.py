@@ -73,6 +73,9 @@ CANDIDATES = {
     "replays8": ["--updates-per-iter", "2"],
     "envs2048": ["--num-envs", "2048", "--batch-size", "4096", "--updates-per-iter", "4"],
     "batch8192": ["--batch-size", "8192", "--updates-per-iter", "2"],
+    # the networks' matmuls on bfloat16 operands with float32 sums, instead of TF32 (not yet run on a GPU)
+    "bf16": ["--network-precision", "bfloat16"],
+    "replays8_bf16": ["--updates-per-iter", "2", "--network-precision", "bfloat16"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)
 _NO_TRITON = "--xla_gpu_enable_triton_gemm=false"

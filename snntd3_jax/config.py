@@ -61,7 +61,7 @@ RESETS = ("zero", "subtract")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
 TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
 START_POSES = ("task", "wide", "elbow_up", "trap")  # envs.task.START_POSES
-NETWORK_PRECISIONS = ("highest", "high", "default")
+NETWORK_PRECISIONS = ("highest", "high", "default", "bfloat16")  # learner.networks.dense_layer
 MATMUL_PRECISIONS = ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16")
 CONFIG_FORMAT = "snntd3_jax-config"
 CONFIG_VERSION = 2  # 1: the flat format of the first releases, still read
@@ -317,7 +317,8 @@ class ProgramConfig(Section):
     """jax_default_matmul_precision: 'highest' keeps float32 matmuls (no TF32) on the GPU."""
     network_precision: str = "default"
     """Precision of the actor's and critics' matmuls alone (the physics keeps matmul_precision):
-    'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores."""
+    'highest' float32; 'high' or 'default' let a GPU use TF32 tensor cores; 'bfloat16' multiplies
+    bfloat16 copies of the operands and sums in float32 (parameters and optimiser stay float32)."""
     triton_gemm: bool = False
     """XLA's Triton GEMM kernels on a GPU (XLA's own default); false (ours) leaves the matmuls to
     cuBLAS, which XLA does not autotune per fusion, so a cold compile takes a fraction of the time. A

@@ -27,6 +27,26 @@ from snntd3_jax.learner.encoding import two_neuron_encode
 from snntd3_jax.learner.spiking import NeuronParams, integrate_and_fire
 
 
+BFLOAT16 = "bfloat16"  # a network precision of its own: bfloat16 operands, float32 sums (see dense_layer)
+
+
+def bfloat16_dot_general(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """``lax.dot_general`` on bfloat16 copies of its operands, accumulated and returned in float32:
+    mixed precision for the networks' matmuls (the parameters, the Adam state and everything
+    between the matmuls stay float32). ``precision`` is unused: bfloat16 operands are the choice."""
+    del precision, preferred_element_type
+    return jax.lax.dot_general(lhs.astype(jnp.bfloat16), rhs.astype(jnp.bfloat16), dimension_numbers,
+                               preferred_element_type=jnp.float32)
+
+
+def dense_layer(precision: str | None):
+    """``nn.Dense`` with the networks' matmul precision: a JAX precision ('highest', 'high',
+    'default'; None for JAX's default), or ``BFLOAT16`` for bfloat16 operands with float32 sums."""
+    if precision == BFLOAT16:
+        return functools.partial(nn.Dense, dot_general=bfloat16_dot_general)
+    return functools.partial(nn.Dense, precision=precision)
+
+
 def _normalized_input(module: nn.Module, obs: jax.Array) -> jax.Array:
     """``obs`` through the running statistics of the module's ``obs_norm`` collection."""
     initial = normalization.init_stats(obs.shape[-1])
@@ -41,13 +61,13 @@ class SpikingActor(nn.Module):
     timesteps: int = 5
     action_size: int = 3
     reset: str = "zero"
-    precision: str | None = None  # of the matmuls; None: JAX's default (see TrainConfig.network_precision)
+    precision: str | None = None  # of the matmuls (dense_layer); None: JAX's default (see TrainConfig.network_precision)
     time_loop: str = "unroll"  # 'unroll': a traced copy per timestep (XLA fuses them); 'scan': one body
     obs_norm: bool = False  # normalise obs by the running statistics in the 'obs_norm' collection
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams, return_spikes: bool = False):
-        dense = functools.partial(nn.Dense, precision=self.precision)
+        dense = dense_layer(self.precision)
         unroll = self.time_loop == "unroll"
         x = two_neuron_encode(_normalized_input(self, obs) if self.obs_norm else obs)
         current1 = dense(self.hidden, name="fc1")(x)
@@ -72,7 +92,7 @@ class MLPActor(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array, neuron: NeuronParams | None = None, return_spikes: bool = False):
-        dense = functools.partial(nn.Dense, precision=self.precision)
+        dense = dense_layer(self.precision)
         x = two_neuron_encode(_normalized_input(self, obs) if self.obs_norm else obs)
         x = nn.relu(dense(self.hidden, name="fc1")(x))
         hidden2 = nn.relu(dense(self.hidden, name="fc2")(x))
@@ -98,7 +118,7 @@ class Critic(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
-        dense = functools.partial(nn.Dense, precision=self.precision)
+        dense = dense_layer(self.precision)
         x = jnp.concatenate([two_neuron_encode(obs), action], axis=-1)
         for width in self.widths or (self.hidden, self.hidden):
             x = dense(width)(x)

@@ -109,3 +109,41 @@ def test_network_precision_reaches_every_matmul():
         for text in texts:
             dots = [line for line in text.splitlines() if "dot_general" in line]
             assert dots and all(f"precision = [{expected}, {expected}]" in line for line in dots), dots[:1]
+
+
+def test_bfloat16_networks_multiply_in_bfloat16_and_keep_float32_elsewhere():
+    """network_precision='bfloat16': every dot of both networks on bfloat16 operands with float32
+    results; the outputs near the float32 networks' (to bfloat16's ~3 digits, not to float32's)."""
+    obs = jax.random.normal(jax.random.PRNGKey(2), (64, 18))
+    action = jax.random.uniform(jax.random.PRNGKey(3), (64, 3), minval=-1, maxval=1)
+    outputs = {}
+    for precision in ("highest", "bfloat16"):
+        actor, critic = make_actor("mlp", hidden=32, precision=precision), TwinCritic(32, precision)
+        a_params = actor.init(jax.random.PRNGKey(0), obs, NEURON)  # the same keys: the same float32 parameters
+        c_params = critic.init(jax.random.PRNGKey(1), obs, action)
+        assert all(x.dtype == jnp.float32 for x in jax.tree.leaves((a_params, c_params)))
+        with jax.default_matmul_precision("highest"):
+            texts = [jax.jit(lambda p: actor.apply(p, obs, NEURON)).lower(a_params).as_text(),
+                     jax.jit(lambda p: critic.apply(p, obs, action)).lower(c_params).as_text()]
+            outputs[precision] = (np.asarray(actor.apply(a_params, obs, NEURON)), np.asarray(critic.apply(c_params, obs, action)[0]))
+        dots = [line for text in texts for line in text.splitlines() if "dot_general" in line]
+        assert len(dots) == 3 + 2 * 3  # the actor's three layers, each critic's three
+        if precision == "bfloat16":
+            assert all("bf16" in line.split("->")[0] and "->" in line and "f32" in line.split("->")[1] for line in dots), dots[:1]
+        else:
+            assert not any("bf16" in line for line in dots)
+    for exact, mixed in zip(outputs["highest"], outputs["bfloat16"]):
+        error = np.linalg.norm(mixed - exact) / np.linalg.norm(exact)
+        assert 1e-5 < error < 3e-2, error  # rounded like bfloat16, not like float32, and not wrong
+    grads = jax.grad(lambda p: jnp.sum(TwinCritic(32, "bfloat16").apply(p, obs, action)[0]))(c_params)
+    assert all(g.dtype == jnp.float32 and np.all(np.isfinite(g)) for g in jax.tree.leaves(grads))
+
+
+def test_the_spiking_actor_runs_in_bfloat16():
+    obs = jax.random.normal(jax.random.PRNGKey(2), (16, 18))
+    exact, mixed = (make_actor("snn", hidden=32, timesteps=3, precision=p) for p in ("highest", "bfloat16"))
+    params = exact.init(jax.random.PRNGKey(0), obs, NEURON)
+    with jax.default_matmul_precision("highest"):
+        a, b = np.asarray(exact.apply(params, obs, NEURON)), np.asarray(mixed.apply(params, obs, NEURON))
+    assert b.dtype == np.float32 and np.all(np.isfinite(b)) and np.all(np.abs(b) <= 1)
+    assert not np.array_equal(a, b) and np.mean(np.abs(a - b)) < 0.05  # rounded, so near, not equal

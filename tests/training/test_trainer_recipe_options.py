@@ -109,6 +109,19 @@ def test_nstep_training_config_runs_and_is_checked():
     assert make_train(tiny_config()).td3.n_step == 1
 
 
+@pytest.mark.slow  # lowers a whole chunk (about 15 s on two cores)
+def test_bfloat16_networks_reach_the_training_chunks_dots_and_leave_the_physics_float32():
+    trainer = make_train(tiny_config(network_precision="bfloat16"))
+    hp = trainer.config.hyperparams()
+    state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0), hp)
+    text = jax.jit(trainer.chunk).lower(state, hp).as_text()
+    dots = [line for line in text.splitlines() if "dot_general" in line and "->" in line]
+    operands = [line.split("->")[0] for line in dots]
+    assert any("bf16" in o for o in operands), "no network matmul on bfloat16 operands"
+    assert any("bf16" not in o for o in operands), "the physics' matmuls must stay float32"
+    assert all("f32" in line.split("->")[1] for line in dots)  # every product summed and returned in float32
+
+
 # -- per-env exploration noise ---------------------------------------------------------
 def test_per_env_stds_lie_in_the_range_differ_and_are_redrawn_at_episode_ends():
     config = tiny_config(num_envs=8, exploration_noise_min=0.05, exploration_noise_max=0.3, warmup_steps=0)
