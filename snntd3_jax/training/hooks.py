@@ -7,7 +7,7 @@
   targets; the stop rule (``stop_success``, with ``stop_confirm`` a second evaluation on
   as many fresh targets) and the first success;
 * ``BestPolicy``: ``policy_best/``, the actor of the evaluation that beat the earlier ones (the
-  lower of its reached and held rates, then held), kept on the device and written on the
+  lower of its reached and held rates, then held), kept on the host and written on the
   checkpoints' schedule and at the end;
 * ``CsvLog``: ``log.csv``, and TensorBoard events on a background thread where installed;
 * ``Progress``: the printed line per chunk;
@@ -21,12 +21,14 @@ figure for a run's policy.
 from __future__ import annotations
 
 import csv
+import threading
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
 import jax
+import numpy as np
 
 from snntd3_jax.config import RunConfig, TrainConfig
 from snntd3_jax.checkpoints import RunCheckpoints
@@ -89,6 +91,11 @@ class Evaluator(Hook):
         self.key = eval_key(run.config)
         cfg = run.config.run
         self.gated = cfg.stop_success > 0 and cfg.eval_gate > 0  # until the training episodes hold eval_gate
+        # JAX compiles an eager op the first time it runs (0.3-0.7 s for fold_in on a CPU): done
+        # here on a thread of its own, beside the first chunks, not in the loop's first evaluation
+        self.warm = threading.Thread(target=lambda: jax.block_until_ready(jax.random.fold_in(self.key, 0)),
+                                     name="snntd3-eval-keys", daemon=True)
+        self.warm.start()
 
     def _evaluate(self, run: Run, key: jax.Array) -> dict[str, Any]:
         with timed(run.meta, "eval_s"):
@@ -103,6 +110,7 @@ class Evaluator(Hook):
         scheduled = cfg.eval_every and report.chunk % cfg.eval_every == 0 and not self.gated
         if not (scheduled or report.final):
             return
+        self.warm.join()
         key = jax.random.fold_in(self.key, report.chunk)
         summary = self._evaluate(run, key)
         report.row.update(eval_reached_rate=summary["reached_rate"], eval_held_rate=summary["held_rate"],
@@ -144,8 +152,9 @@ def checkpoint_due(cfg: RunConfig, chunk: int, last_s: float) -> bool:
 class BestPolicy(Hook):
     """Keeps the actor of the best evaluation so far in ``policy_dir``.
 
-    When an evaluation beats the earlier ones its actor is copied on the device (the chunk that
-    follows donates the state) and written later: on the checkpoints' schedule
+    When an evaluation beats the earlier ones its actor is copied to the host (the chunk that
+    follows donates the state; a transfer of a few hundred kB, where a copy on the device would
+    compile an op per parameter shape the first time) and written later: on the checkpoints' schedule
     (``checkpoint_every`` chunks, ``checkpoint_every_s`` seconds) and at the end, also the end of
     a run stopped by an error. So the writes leave the loop of a short run, and a crash loses
     no more of policy_best/ than of the checkpoints. ``run.meta["best_eval"]`` is the evaluation
@@ -164,7 +173,7 @@ class BestPolicy(Hook):
         record = report.evaluation
         best = self.pending[0] if self.pending is not None else run.meta.get("best_eval")
         if record is not None and (best is None or score(record) > score(best)):
-            self.pending = (record, jax.tree.map(lambda x: x.copy(), run.policy_params()))
+            self.pending = (record, jax.tree.map(np.array, run.policy_params()))  # a copy, never a view
         if self.pending is not None and checkpoint_due(run.config.run, report.chunk, self.written_at):
             self.write(run)
 
