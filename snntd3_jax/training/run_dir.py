@@ -59,8 +59,22 @@ def clear_run(run_dir: str | Path) -> None:
         shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
+class CurvePlot(Hook):
+    """At the end, ``learning_curve.png`` from the finished log.csv, drawn on the background
+    thread while the hooks after this one write the last checkpoint and the final policy;
+    ``RunFiles`` waits for it before the summary, so the figure is on disk when the summary says
+    the run ended."""
+
+    def __init__(self, run_dir: Path, background: Background):
+        self.run_dir, self.background = run_dir, background
+
+    def finish(self, run_: Run) -> None:
+        self.background.submit(plot_curve, self.run_dir)
+
+
 class RunFiles(Hook):
-    """At the end: the final policy, the summary and the learning curve."""
+    """At the end: the final policy and, once the background writes (the learning curve among
+    them) are done, the summary."""
 
     def __init__(self, run_dir: Path, background: Background):
         self.run_dir, self.background = run_dir, background
@@ -92,8 +106,8 @@ class RunFiles(Hook):
             "best_eval": meta.get("best_eval"),
         }
         write_policy(self.run_dir / "policy", run_.config, run_.policy_params(), info={"trained": summary})
-        self.background.close()  # TensorBoard's queued events are written before the summary says the run ended
-        summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start  # the plot below excepted
+        self.background.close()  # TensorBoard's queued events and the learning curve, before the summary says the run ended
+        summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start
         summary["wall_s"] = run_.wall_s()
         summary["hooks_s_each"] = dict(run_.hook_seconds)
         # the run's wall clock in none of its clocked parts (none for a resumed run)
@@ -102,7 +116,6 @@ class RunFiles(Hook):
         summary["ended_unix"] = time.time()
         summary["started_unix"] = summary["ended_unix"] - summary["wall_s"]
         write_text_atomic(self.run_dir / "summary.json", json.dumps(jsonable(summary), indent=2) + "\n")
-        plot_curve(self.run_dir)
         self.summary = summary
 
 
@@ -203,7 +216,8 @@ def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bo
         return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
     files = RunFiles(run_dir, background)
     hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
-             CsvLog(run_dir, resume, background, tensorboard), Progress(run_dir), Checkpointer(checkpoints), files]
+             CsvLog(run_dir, resume, background, tensorboard), CurvePlot(run_dir, background), Progress(run_dir),
+             Checkpointer(checkpoints), files]
     return hooks, files
 
 

@@ -83,3 +83,36 @@ def test_checkpoints_follow_the_wall_clock(tmp_path, every_s, saved):
     summary = run_training(config, tmp_path / "run", echo=lambda s: None)
     assert summary["chunks"] == 3
     assert RunCheckpoints(tmp_path / "run", read_only=True).manager.all_steps() == saved
+
+
+def test_the_learning_curve_is_drawn_off_the_loops_thread_before_the_later_hooks_finish(tmp_path, monkeypatch):
+    import csv
+
+    from snntd3_jax.training import run_dir as run_dir_module
+    from snntd3_jax.training.hooks import LOG_FIELDS
+
+    with open(tmp_path / "log.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=LOG_FIELDS, restval="")
+        writer.writeheader()
+        for chunk in (1, 2):
+            writer.writerow({"chunk": chunk, "env_steps": chunk * 100, "episode_return": -chunk, "reached_rate": 0.5,
+                             "held_rate": 0.25, "eval_reached_rate": 0.5 if chunk == 2 else "",
+                             "eval_held_rate": 0.25 if chunk == 2 else ""})
+    drawn, plot = [], run_dir_module.plot_curve
+    release = threading.Event()
+
+    def watched_plot(folder):
+        release.wait(5)  # drawn only once the loop's thread has gone on to the next hooks
+        drawn.append(threading.current_thread() is threading.main_thread())
+        plot(folder)
+
+    monkeypatch.setattr(run_dir_module, "plot_curve", watched_plot)
+    background = Background()
+    run_dir_module.CurvePlot(tmp_path, background).finish(None)
+    assert not drawn and not (tmp_path / "learning_curve.png").exists()  # finish returned before the drawing
+    release.set()
+    background.close()
+    assert drawn == [False] and (tmp_path / "learning_curve.png").stat().st_size > 0
+    hooks, files = run_dir_module._hooks(tmp_path, None, False, True, Background(), lambda folder: None)
+    names = [type(h).__name__ for h in hooks]
+    assert names.index("CsvLog") < names.index("CurvePlot") < names.index("Checkpointer") < names.index("RunFiles")
