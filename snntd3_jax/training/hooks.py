@@ -173,7 +173,7 @@ class BestPolicy(Hook):
         record = report.evaluation
         best = self.pending[0] if self.pending is not None else run.meta.get("best_eval")
         if record is not None and (best is None or score(record) > score(best)):
-            self.pending = (record, jax.tree.map(np.array, run.policy_params()))  # a copy, never a view
+            self.pending = (record, jax.tree.map(np.array, jax.device_get(run.policy_params())))  # one transfer; copies, never views
         if self.pending is not None and checkpoint_due(run.config.run, report.chunk, self.written_at):
             self.write(run)
 

@@ -138,12 +138,18 @@ def device_memory_bytes() -> int | None:
     return None
 
 
+def member_summaries(metrics: Any) -> list[dict[str, Any]]:
+    """Each member's ``EvalMetrics.summary()`` from metrics with a member axis (on the host)."""
+    return [jax.tree.map(lambda x: x[i], metrics).summary() for i in range(len(metrics.reached))]
+
+
 class MemberEvaluator(Hook):
-    """Evaluates every member on schedule (each on its own fresh targets), keeping the last."""
+    """Evaluates every member on schedule (each on its own fresh targets), keeping the last; the
+    report's evaluation is each member's summary, computed once for the hooks after this one."""
 
     def __init__(self, eval_keys: jax.Array):
         self.eval_keys = eval_keys
-        self.last = None  # EvalMetrics with a member axis, on the host
+        self.last: list[dict[str, Any]] | None = None  # the last evaluation's summaries, by member
 
     def after_chunk(self, run_: Run, report: ChunkReport) -> None:
         cfg = run_.config.run
@@ -151,7 +157,7 @@ class MemberEvaluator(Hook):
             return
         keys = jax.vmap(jax.random.fold_in, (0, None))(self.eval_keys, report.chunk)
         with timed(run_.meta, "eval_s"):
-            self.last = jax.device_get(run_.programs.evaluate(run_.policy_params(), keys, run_.hp))
+            self.last = member_summaries(jax.device_get(run_.programs.evaluate(run_.policy_params(), keys, run_.hp)))
         report.evaluation = {"members": self.last}
 
 
@@ -168,8 +174,7 @@ class MemberBest(Hook):
         evals = (report.evaluation or {}).get("members")
         if evals is None:
             return
-        records = [dict(jax.tree.map(lambda x: x[i], evals).summary(), chunk=report.chunk,
-                        env_steps=int(report.metrics.env_steps[i])) for i in range(len(self.best))]
+        records = [dict(e, chunk=report.chunk, env_steps=int(report.metrics.env_steps[i])) for i, e in enumerate(evals)]
         better = [i for i, r in enumerate(records) if self.best[i] is None or score(r) > score(self.best[i][0])]
         if better:
             actors = jax.device_get(run_.policy_params())  # every member's, one transfer
@@ -196,14 +201,14 @@ class MemberLog(Hook):
         self.returns = np.where(m.episodes > 0, m.episode_return, self.returns)
         evals = (report.evaluation or {}).get("members")
         for i in range(len(self.returns)):
-            e = jax.tree.map(lambda x: x[i], evals).summary() if evals is not None else {}
+            e = evals[i] if evals is not None else {}
             self.log.writerow([self.group, i, report.chunk, int(m.env_steps[i]), round(run_.meta["train_s"], 2),
                                float(m.episode_return[i]), float(m.reached_rate[i]), float(m.held_rate[i]),
                                e.get("reached_rate", ""), e.get("held_rate", ""), e.get("final_distance_mm_median", "")])
         line = (f"group {self.group} chunk {report.chunk}/{run_.config.total_chunks} ({run_.meta['train_s']:.0f}s): "
                 "train held " + " ".join(f"{h:.2f}" for h in m.held_rate))
         if evals is not None:
-            line += " | eval held " + " ".join(f"{h:.2f}" for h in np.mean(evals.held, axis=-1))
+            line += " | eval held " + " ".join(f"{e['held_rate']:.2f}" for e in evals)
         run_.echo(line)
 
     def finish(self, run_: Run) -> None:
@@ -263,7 +268,7 @@ def _run_group(g: int, programs: Programs, configs: list[TrainConfig], log, swee
     host_learners = jax.device_get(done.state.learner)
     out = []
     for i, config in enumerate(configs):
-        member_eval = jax.tree.map(lambda x: x[i], evaluator.last).summary()
+        member_eval = evaluator.last[i]
         row = {k: getattr(getattr(config, TrainConfig.section_of(k)), k) for k in sweep}
         row.update(group=g, member=i, reached_rate=member_eval["reached_rate"], held_rate=member_eval["held_rate"],
                    final_distance_mm_median=member_eval["final_distance_mm_median"],

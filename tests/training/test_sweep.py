@@ -12,7 +12,8 @@ from tests.helpers import tiny_config
 from snntd3_jax.training.hooks import EVAL_SEED_OFFSET
 from snntd3_jax.policy.evaluation import EvalMetrics
 from snntd3_jax.policy.loader import load_policy
-from snntd3_jax.training.sweep import MemberBest, SweepError, member_name, members, parse_sweep, run_sweep
+from snntd3_jax.training.sweep import (MemberBest, SweepError, member_name, member_summaries, members, parse_sweep,
+                                      run_sweep)
 from snntd3_jax.training.trainer import make_train
 
 SPEC = "seed=0,1 actor_lr=1e-3,3e-4"
@@ -83,11 +84,12 @@ def test_shape_keys_split_into_groups():
 
 
 def _member_evals(held_per_member, episodes=4):
-    """EvalMetrics with a member axis: member i holds (and reaches) held_per_member[i] of the episodes."""
+    """The members' summaries of EvalMetrics in which member i holds (and reaches) held_per_member[i]
+    of the episodes, as the sweep's evaluator reports them."""
     flags = np.array([[e < round(h * episodes) for e in range(episodes)] for h in held_per_member])
     zeros = np.zeros(flags.shape, np.float32)
-    return EvalMetrics(reached=flags, held=flags, final_distance=zeros + 1e-3, min_distance=zeros, episode_return=zeros,
-                       collision_steps=zeros)
+    return member_summaries(EvalMetrics(reached=flags, held=flags, final_distance=zeros + 1e-3, min_distance=zeros,
+                                        episode_return=zeros, collision_steps=zeros))
 
 
 def test_each_members_best_actor_is_the_one_of_its_best_evaluation():
