@@ -102,6 +102,7 @@ class RunCheckpoints:
         self.max_to_keep = None if read_only else max_to_keep  # orbax warns that a read-only manager keeps none: we know
         self.manager = self._open()
         self._closed = False
+        self.pending: int | None = None  # the step of a save started with wait=False and not yet finished
         self.last_restored: tuple[int, bool] | None = None
 
     def _open(self) -> ocp.CheckpointManager:
@@ -130,10 +131,17 @@ class RunCheckpoints:
     def step_dir(self, step: int) -> Path:
         return self.directory / str(step)
 
-    def save(self, step: int, state, meta: dict[str, Any], config: TrainConfig | None = None) -> None:
+    def save(self, step: int, state, meta: dict[str, Any], config: TrainConfig | None = None,
+             wait: bool = True) -> None:
         """Writes checkpoint ``step`` (with ``config``, the one it was trained with, in its meta),
         waits for it, then writes its checksums (orbax writes to a temporary name first). A failed
-        write leaves the earlier checkpoints as they were and raises WriteFailed (one line)."""
+        write leaves the earlier checkpoints as they were and raises WriteFailed (one line).
+
+        ``wait=False`` returns once orbax holds the arrays on the host and is writing them on its
+        own threads; ``finish_save`` then waits and writes the checksums (a later ``save`` or
+        ``close`` does it first), so the caller's own writes overlap the checkpoint's. Until then
+        the step has no checksums and counts as unfinished."""
+        self.finish_save()  # one save at a time: orbax's saves of one manager must not overlap
         if step in self.steps():  # refused before anything is written, so that a failure below is this write's
             raise CheckpointError(f"checkpoint {step} already exists in {self.directory}")
         try:
@@ -147,13 +155,30 @@ class RunCheckpoints:
                 ),
                 force=True,
             )
+        except BaseException as err:
+            self._failed(step, err)
+        self.pending = step
+        if wait:
+            self.finish_save()
+
+    def finish_save(self) -> int | None:
+        """Waits for the save in progress and writes its checksums; returns its step (None: no save
+        was in progress). Raises WriteFailed as ``save`` does."""
+        step, self.pending = self.pending, None
+        if step is None:
+            return None
+        try:
             self.manager.wait_until_finished()
             checksums.write_manifest(self.step_dir(step))
         except BaseException as err:
-            self._discard(step)
-            if not isinstance(err, Exception):
-                raise
-            raise WriteFailed(f"cannot write checkpoint {step} in {self.directory}: {first_line(err)}") from None
+            self._failed(step, err)
+        return step
+
+    def _failed(self, step: int, err: BaseException) -> None:
+        self._discard(step)
+        if not isinstance(err, Exception):
+            raise err
+        raise WriteFailed(f"cannot write checkpoint {step} in {self.directory}: {first_line(err)}") from None
 
     def _discard(self, step: int) -> None:
         """Removes what a failed save of ``step`` left (orbax's temporary folder, a step without
@@ -290,7 +315,12 @@ class RunCheckpoints:
                                   f"{first_line(err)}") from None
 
     def close(self) -> None:
+        """Finishes a save in progress (its failure is not raised here: a run that is ending on
+        another error must raise that one; the unfinished step has no checksums, so a resumed run
+        sets it aside) and closes orbax's manager."""
         if not self._closed:
+            with contextlib.suppress(Exception):
+                self.finish_save()
             self._closed = True
             self.manager.close()
 

@@ -359,10 +359,14 @@ def progress_line(config: TrainConfig, chunk: int, row: dict[str, Any]) -> str:
 
 class Checkpointer(Hook):
     """Checkpoints by chunks or by wall clock, and the last chunk at the end. ``saved_chunk`` is the
-    chunk of the last checkpoint written whole (the one a resumed run would start from)."""
+    chunk of the last checkpoint written whole (the one a resumed run would start from).
 
-    def __init__(self, checkpoints: RunCheckpoints):
-        self.checkpoints = checkpoints
+    ``defer_last``: the last checkpoint is only started (orbax writes it on its threads) and
+    ``complete`` waits for it, so that whoever calls it overlaps its own writes (the final policy,
+    the learning curve) with the checkpoint's instead of queueing behind them."""
+
+    def __init__(self, checkpoints: RunCheckpoints, defer_last: bool = False):
+        self.checkpoints, self.defer_last = checkpoints, defer_last
         self.saved_chunk: int | None = None
 
     def start(self, run: Run) -> None:
@@ -370,20 +374,28 @@ class Checkpointer(Hook):
         self.saved_chunk = run.chunk if run.chunk else None  # a fresh run has no checkpoint yet
         self.saved_at = time.perf_counter()
 
-    def _save(self, run: Run) -> None:
-        self.checkpoints.save(run.chunk, run.state, jsonable(run.meta), run.config)
+    def _save(self, run: Run, last: bool = False) -> None:
+        wait = not (last and self.defer_last)
+        self.checkpoints.save(run.chunk, run.state, jsonable(run.meta), run.config, wait=wait)
         run.meta["saved_chunk"], self.saved_at = run.chunk, time.perf_counter()
-        self.saved_chunk = run.chunk
+        if wait:
+            self.saved_chunk = run.chunk
 
     def after_chunk(self, run: Run, report: ChunkReport) -> None:
         if checkpoint_due(run.config.run, report.chunk, self.saved_at) or report.final:
             with timed(run.phases, "write_s"):
-                self._save(run)
+                self._save(run, last=report.final)
 
     def finish(self, run: Run) -> None:
         if run.chunk != run.meta["saved_chunk"]:  # a run stopped by a hook: its last chunk was not known as final
             with timed(run.phases, "write_s"):
-                self._save(run)
+                self._save(run, last=True)
+
+    def complete(self) -> None:
+        """Waits for a deferred last checkpoint and writes its checksums (WriteFailed if it failed)."""
+        step = self.checkpoints.finish_save()
+        if step is not None:
+            self.saved_chunk = step
 
 
 __all__ = [

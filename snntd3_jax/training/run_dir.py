@@ -74,10 +74,11 @@ class CurvePlot(Hook):
 
 class RunFiles(Hook):
     """At the end: the final policy and, once the background writes (the learning curve among
-    them) are done, the summary."""
+    them) and the last checkpoint (started by ``checkpointer``, written by orbax meanwhile) are
+    done, the summary."""
 
-    def __init__(self, run_dir: Path, background: Background):
-        self.run_dir, self.background = run_dir, background
+    def __init__(self, run_dir: Path, background: Background, checkpointer: Checkpointer | None = None):
+        self.run_dir, self.background, self.checkpointer = run_dir, background, checkpointer
         self.summary: dict[str, Any] | None = None
 
     def start(self, run_: Run) -> None:
@@ -107,6 +108,8 @@ class RunFiles(Hook):
         }
         write_policy(self.run_dir / "policy", run_.config, run_.policy_params(), info={"trained": summary})
         self.background.close()  # TensorBoard's queued events and the learning curve, before the summary says the run ended
+        if self.checkpointer is not None:
+            self.checkpointer.complete()
         summary["write_s"] = run_.phases.get("write_s", 0.0) + time.perf_counter() - start
         summary["wall_s"] = run_.wall_s()
         summary["hooks_s_each"] = dict(run_.hook_seconds)
@@ -214,10 +217,11 @@ def _hooks(run_dir: Path, checkpoints: RunCheckpoints, resume: bool, primary: bo
     """The hooks of a run in ``run_dir``, in the order they run, and the one that writes the summary."""
     if not primary:  # another host of a multi-host run: its part of every program and of orbax's collective saves
         return [DivergenceCheck(run_dir), Evaluator(), Checkpointer(checkpoints)], None
-    files = RunFiles(run_dir, background)
+    checkpointer = Checkpointer(checkpoints, defer_last=True)  # the summary's writer waits for the last one
+    files = RunFiles(run_dir, background, checkpointer)
     hooks = [DivergenceCheck(run_dir), Evaluator(), BestPolicy(run_dir / BEST_POLICY),
              CsvLog(run_dir, resume, background, tensorboard), CurvePlot(run_dir, background), Progress(run_dir),
-             Checkpointer(checkpoints), files]
+             checkpointer, files]
     return hooks, files
 
 

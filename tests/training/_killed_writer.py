@@ -85,16 +85,23 @@ def train(out: Path, watch: Watch) -> None:
     from snntd3_jax.training.run_dir import run_training
     from tests.helpers import tiny_config
 
-    real_save = RunCheckpoints.save
+    real_save, real_finish = RunCheckpoints.save, RunCheckpoints.finish_save
 
-    def save(self, step, *args):
+    def save(self, step, *args, **kwargs):
         watch.on = step == 3
         try:
-            real_save(self, step, *args)
+            real_save(self, step, *args, **kwargs)
         finally:
             watch.on = False
 
-    RunCheckpoints.save = save
+    def finish_save(self):  # the last step's checksums are written here, after the final policy
+        watch.on = self.pending == 3
+        try:
+            return real_finish(self)
+        finally:
+            watch.on = False
+
+    RunCheckpoints.save, RunCheckpoints.finish_save = save, finish_save
     run_training(tiny_config(), out, echo=lambda s: None)
 
 

@@ -116,3 +116,37 @@ def test_the_learning_curve_is_drawn_off_the_loops_thread_before_the_later_hooks
     hooks, files = run_dir_module._hooks(tmp_path, None, False, True, Background(), lambda folder: None)
     names = [type(h).__name__ for h in hooks]
     assert names.index("CsvLog") < names.index("CurvePlot") < names.index("Checkpointer") < names.index("RunFiles")
+
+
+def test_the_last_checkpoint_is_written_while_the_final_policy_is_and_finished_before_the_summary(tmp_path,
+                                                                                                   monkeypatch):
+    """The last chunk's checkpoint is started, the final policy written meanwhile, and the run waits
+    for the checkpoint (its checksums written) before the summary says the run ended."""
+    from snntd3_jax import checksums
+    from snntd3_jax.checkpoints import RunCheckpoints
+    from snntd3_jax.training import run_dir as run_dir_module
+
+    run = tmp_path / "run"
+    events = []
+    finish_save, write_policy = RunCheckpoints.finish_save, run_dir_module.write_policy
+
+    def watched_finish(self):
+        step = self.pending
+        if step is not None:
+            events.append(("wait", step, (self.step_dir(step) / checksums.MANIFEST).exists(),
+                           (run / "summary.json").exists()))
+        return finish_save(self)
+
+    def watched_policy(folder, *args, **kwargs):
+        events.append(("policy", folder.name))
+        return write_policy(folder, *args, **kwargs)
+
+    monkeypatch.setattr(RunCheckpoints, "finish_save", watched_finish)
+    monkeypatch.setattr(run_dir_module, "write_policy", watched_policy)
+    config = tiny_config(checkpoint_every=0, checkpoint_every_s=1e9, total_steps=48)  # 3 chunks, one checkpoint
+    summary = run_training(config, run, echo=lambda s: None)
+    assert summary["chunks"] == 3
+    # started before the final policy, waited for after it: no checksums yet, no summary yet
+    assert events[-2:] == [("policy", "policy"), ("wait", 3, False, False)], events
+    checkpoints = RunCheckpoints(run, read_only=True)
+    assert checkpoints.newest_good_step(pytest.fail)[:2] == (3, True)  # whole, and its checksums match

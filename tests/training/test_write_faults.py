@@ -106,9 +106,11 @@ def test_a_writer_killed_at_any_point_leaves_the_previous_checkpoint_and_policy_
         assert sorted(p.name for p in out.iterdir()) == sorted(expected), name
 
 
-def test_a_full_disk_during_a_checkpoint_keeps_the_earlier_one(tmp_path):
+@pytest.mark.parametrize("wait", [True, False], ids=["waited", "deferred"])
+def test_a_full_disk_during_a_checkpoint_keeps_the_earlier_one(tmp_path, wait):
     """Each of the files Python writes for a checkpoint fails in turn; the earlier step stays whole
-    and the failed one leaves nothing behind."""
+    and the failed one leaves nothing behind. Deferred: the save returns while orbax writes, and
+    the failure is raised where the run waits for it (``finish_save``)."""
     config = tiny_config()
     a, b = small_state(config, 1.0), small_state(config, 2.0)
     write_config(tmp_path, config)
@@ -116,11 +118,15 @@ def test_a_full_disk_during_a_checkpoint_keeps_the_earlier_one(tmp_path):
     checkpoints.save(1, a, {"chunk": 1})
     failures = 0
     for n in range(1, 40):
+        message = None
         with DiskFull(n) as disk:
             try:
-                checkpoints.save(2, b, {"chunk": 2})
+                checkpoints.save(2, b, {"chunk": 2}, wait=wait)
+                assert checkpoints.finish_save() == (None if wait else 2)
             except WriteFailed as err:
                 message = str(err)
+        if disk.hit:
+            assert message is not None, n  # no failure goes unsaid
         if not disk.hit:
             break
         failures += 1
