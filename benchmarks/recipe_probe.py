@@ -39,7 +39,8 @@ _CRITIC = ["--critic-widths", "512,512", "--critic-layer-norm", "true"]
 _TF32 = ["--network-precision", "default"]
 CANDIDATES = {
     "default": [],  # today's defaults, the README's command (the fast recipe since 2026-12; it scores the
-    # target actor since 2026-12-24, so `default` rows of earlier dates scored the online one)
+    # target actor since 2026-12-24, so `default` rows of earlier dates scored the online one; 2
+    # updates per iteration since 2026-12-25, so earlier `default` rows ran 4, today's `replays16`)
     "default_256": ["--num-envs", "256"],  # the design's env count: the defaults scale the batch, updates and chunk
     # the defaults before 2026-12 at the README's command of then (--num-envs 256); the tables
     # up to 2026-12-19 call it `default`
@@ -70,11 +71,13 @@ CANDIDATES = {
     # the learner, for the training's seconds (the updates bound them): each transition replayed
     # 8 times instead of 16, by half the updates per iteration or by twice the envs per update;
     # and the same 16 replays in half the updates of twice the batch (fewer, larger kernels)
-    "replays8": ["--updates-per-iter", "2"],
+    "replays8": ["--updates-per-iter", "2"],  # the defaults since 2026-12-25
+    "replays16": ["--updates-per-iter", "4"],  # the defaults until 2026-12-25
     "envs2048": ["--num-envs", "2048", "--batch-size", "4096", "--updates-per-iter", "4"],
     "batch8192": ["--batch-size", "8192", "--updates-per-iter", "2"],
-    # the networks' matmuls on bfloat16 operands with float32 sums, instead of TF32 (not yet run on a GPU)
-    "bf16": ["--network-precision", "bfloat16"],
+    # the networks' matmuls on bfloat16 operands with float32 sums, instead of TF32, at 16 replays
+    # (the defaults of its one run, 2026-12-25: slower per env step) and at 8
+    "bf16": ["--updates-per-iter", "4", "--network-precision", "bfloat16"],
     "replays8_bf16": ["--updates-per-iter", "2", "--network-precision", "bfloat16"],
 }
 # XLA_FLAGS added to a candidate's process (appended to any the caller set)

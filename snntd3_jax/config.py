@@ -29,8 +29,9 @@ a ``config.json`` of the earlier flat format) names one field: ``TrainConfig.fro
 TD3 defaults follow Fujimoto et al. (2018) and the spiking TD3 of Akl et al. (2023) that the
 paper follows (Adam at 1e-3 for both networks, policy noise 0.2 clipped at 0.5, policy delay
 2, tau 0.005, discount 0.99). The rest is the recipe of massively parallel TD3, FastTD3 (Seo
-et al., arXiv 2505.22642, 2025), measured on this task: 1,024 envs, batches of 4,096, 4 updates
-per iteration (each transition sampled about 16 times), 3-step returns, per-env exploration
+et al., arXiv 2505.22642, 2025), measured on this task: 1,024 envs, batches of 4,096, 2 updates
+per iteration (each transition sampled about 8 times; 16 until 2026-12-25, which three fresh
+seeds of one call trained more slowly), 3-step returns, per-env exploration
 stds from [0.001, 0.4], TF32 networks and cuBLAS GEMMs, stopping at a confirmed 0.96 of TD3's
 target actor (the Polyak average that the critics' targets already keep). Its other
 options (a wider critic, observation normalisation, a distributional critic) are off by
@@ -225,7 +226,7 @@ class TD3Config(Section):
 
     policy_delay: int = 2
     """Critic updates per actor and target update."""
-    updates_per_iter: int = 4
+    updates_per_iter: int = 2
     """Critic gradient updates K per iteration (one env step in every env)."""
     batch_size: int = 4096
     """Transitions per gradient update."""
@@ -543,8 +544,8 @@ BEFORE_TARGET_ACTOR = {"eval_actor": "online"}
 
 # The recipes a user can name (train.py --preset NAME); options given beside one win.
 PRESETS: dict[str, dict[str, Any]] = {
-    # The defaults: FastTD3's shape (1,024 envs, batches of 4,096, 4 updates per iteration, so 16
-    # replays of each transition, 3-step returns, per-env exploration stds) with TF32 networks and
+    # The defaults: FastTD3's shape (1,024 envs, batches of 4,096, 2 updates per iteration, so 8
+    # replays of each transition (16 until 2026-12-25), 3-step returns, per-env exploration stds) with TF32 networks and
     # cuBLAS GEMMs, stopping at a confirmed 0.96 (docs/learner.md; benchmarks/pages/recipe.md has its
     # runs), evaluating once the training episodes hold 0.9 and scoring and writing TD3's target
     # actor (since 2026-12-24); its batch, updates and chunk follow --num-envs (scaled_to_envs)
@@ -568,7 +569,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 # What the defaults keep when ``num_envs`` changes (``scaled_to_envs``)
-REPLAYS_PER_TRANSITION = 16  # updates_per_iter * batch_size / num_envs
+REPLAYS_PER_TRANSITION = 8  # updates_per_iter * batch_size / num_envs, where the actor's delay allows
 ENV_STEPS_PER_CHUNK = 102_400  # iters_per_chunk * num_envs: evaluations as far apart in env steps
 MAX_BATCH = 4096
 
@@ -576,10 +577,11 @@ MAX_BATCH = 4096
 def scaled_to_envs(fields: dict[str, Any]) -> dict[str, Any]:
     """``fields`` (flat names) with the defaults' updates_per_iter, batch_size and iters_per_chunk
     scaled to its ``num_envs``, for those of the three it does not set: each transition is still
-    replayed about 16 times and evaluations stay ~0.1M env steps apart. Batches of 8 per env up to
-    4,096, then more updates, an even number (the actor's policy delay of 2): 256 envs give 2
-    updates of 2,048 and chunks of 400 iterations; 4,096 envs give 16 updates of 4,096 and chunks
-    of 25; 1,024 gives the defaults' own values. Without ``num_envs``, ``fields`` unchanged.
+    replayed about 8 times and evaluations stay ~0.1M env steps apart. Batches of 8 per env up to
+    4,096, then more updates, an even number and at least 2 (the actor's policy delay of 2), so
+    that with 512 envs or fewer each transition is replayed 16 times: 256 envs give 2 updates of 2,048
+    and chunks of 400 iterations (as before 2026-12-25); 4,096 envs give 8 updates of 4,096 and
+    chunks of 25; 1,024 gives the defaults' own values. Without ``num_envs``, ``fields`` unchanged.
     ``train.py`` applies it to a ``--num-envs`` given there; ``TrainConfig.of`` takes fields as they are."""
     num_envs = fields.get("num_envs")
     if num_envs is None or isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:

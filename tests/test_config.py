@@ -39,7 +39,8 @@ def test_the_json_round_trip_and_the_flat_format_of_earlier_runs():
     assert set(old.flat()) - set(flat) == {"eval_gate", "eval_compile", "eval_actor", "chunk_loop"}
     assert (old.run.eval_gate, old.run.eval_actor) == (TrainConfig().run.eval_gate, "online")
     assert {k: v for k, v in old.flat().items() if k in flat} == flat
-    assert old == config.replace(seed=0, iters_per_chunk=250, eval_actor="online")  # the stored file kept 250
+    # the stored file kept 250 iterations a chunk and 4 updates an iteration (the defaults of its day)
+    assert old == config.replace(seed=0, iters_per_chunk=250, eval_actor="online", updates_per_iter=4)
 
 
 @pytest.mark.parametrize("values, message", [
@@ -79,7 +80,9 @@ def test_num_envs_alone_keeps_the_recipes_replay_ratio_and_chunk(num_envs):
 
     config = config_from_args(build_parser().parse_args(["--num-envs", str(num_envs)]))
     td3, chunk = config.td3, config.program.iters_per_chunk
-    assert td3.updates_per_iter * td3.batch_size == 16 * num_envs and td3.batch_size <= 4096
+    # 8 replays of each transition, or 16 where the actor's delay needs at least 2 updates (512 envs or fewer)
+    assert td3.updates_per_iter * td3.batch_size == (8 if num_envs >= 1024 else 16) * num_envs
+    assert td3.batch_size <= 4096
     assert td3.updates_per_iter % td3.policy_delay == 0 and chunk * num_envs == pytest.approx(102_400, rel=0.01)
     assert (td3.n_step, config.program.network_precision, config.run.stop_success) == (3, "default", 0.96)
 
@@ -92,7 +95,7 @@ def test_what_the_command_line_or_a_preset_sets_is_not_scaled():
 
     assert (config("--num-envs", "256").td3.batch_size, config("--num-envs", "256").td3.updates_per_iter) == (2048, 2)
     given = config("--num-envs", "256", "--batch-size", "1024")  # the updates follow the batch given
-    assert (given.td3.batch_size, given.td3.updates_per_iter, given.program.iters_per_chunk) == (1024, 4, 400)
+    assert (given.td3.batch_size, given.td3.updates_per_iter, given.program.iters_per_chunk) == (1024, 2, 400)
     assert config("--num-envs", "256", "--iters-per-chunk", "7").program.iters_per_chunk == 7
     design = config("--preset", "design", "--num-envs", "1024")  # a preset's own recipe stays as it is
     assert (design.td3.batch_size, design.td3.updates_per_iter, design.program.iters_per_chunk) == (1024, 8, 250)

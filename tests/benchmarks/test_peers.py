@@ -74,7 +74,7 @@ def test_our_contenders_take_train_options_and_brax_keeps_its_own(monkeypatch, t
     assert peers.ours_overrides("--n-step 1 --triton-gemm true") == {"n_step": 1, "triton_gemm": True}
     # as in train.py, a number of envs alone brings the batch, updates and chunk scaled to it
     assert peers.ours_overrides("--num-envs 256 --batch-size 1024") == {
-        "num_envs": 256, "batch_size": 1024, "updates_per_iter": 4, "iters_per_chunk": 400}
+        "num_envs": 256, "batch_size": 1024, "updates_per_iter": 2, "iters_per_chunk": 400}
     for bad, says in (("--no-such-option 1", "not train.py options"), ("--n-step three", "expected a whole number"),
                       ("--actor mlp", "the actor is the contender's"), ("--num-envs 0", "num_envs")):
         with pytest.raises(peers.PeersError, match=says):

@@ -71,10 +71,10 @@ def test_recipe_candidates_are_valid_train_options():
         1024, 3, True, True)
     assert last.td3.exploration_range and last.network.critic_hidden_sizes == (512, 512)
     replays = {}  # each transition's replays: updates per iteration x batch / envs
-    for name in ("default", "replays8", "envs2048", "batch8192"):
+    for name in ("default", "replays8", "replays16", "envs2048", "batch8192", "bf16"):
         c = train.config_from_args(train.build_parser().parse_args(probe.CANDIDATES[name]))
         replays[name] = c.td3.updates_per_iter * c.td3.batch_size / c.env.num_envs
-    assert replays == {"default": 16, "replays8": 8, "envs2048": 8, "batch8192": 16}
+    assert replays == {"default": 8, "replays8": 8, "replays16": 16, "envs2048": 8, "batch8192": 16, "bf16": 16}
     with pytest.raises(SystemExit):
         probe.main(["--candidate", "no_such_recipe"])
 
