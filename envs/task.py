@@ -164,7 +164,8 @@ def collision_flags_at(elbow_pos, tip_pos, xp: ModuleType):
     return ground.astype(elbow_pos.dtype), self_collision.astype(elbow_pos.dtype)
 
 
-TARGET_ELEVATIONS = ("volume", "angle")
+TARGET_ELEVATIONS = ("volume", "angle", "top")
+TOP_ELEVATION = math.radians(50.0)  # "top": the lower edge of the band that half its targets are drawn in
 
 
 def target_from_uniform(u, xp: ModuleType, elevation: str = "volume"):
@@ -177,7 +178,10 @@ def target_from_uniform(u, xp: ModuleType, elevation: str = "volume"):
     evaluation) draws its sine uniformly, so that targets are uniform in the shell's volume
     and their density falls as cos(elevation) towards the top; ``"angle"`` draws the angle
     itself uniformly, which gives the highest targets about twice the share (a training
-    option for a policy that must also hold near the top of the shell).
+    option for a policy that must also hold near the top of the shell); ``"top"`` draws half
+    its targets as ``"angle"`` does and the other half uniformly in angle from TOP_ELEVATION to
+    the top (u[..., 1] below or above 0.5), which about doubles again the share of targets that
+    the elbow-up posture cannot reach (with ``start_poses="trap"``, the share of trap starts).
     """
     if elevation not in TARGET_ELEVATIONS:
         raise ValueError(f"elevation must be one of {', '.join(TARGET_ELEVATIONS)}, got {elevation!r}")
@@ -186,9 +190,14 @@ def target_from_uniform(u, xp: ModuleType, elevation: str = "volume"):
     sin_low = xp.maximum((TARGET_MIN_HEIGHT - SHOULDER[2]) / r, -1.0)
     if elevation == "volume":
         sin_el = sin_low + u[..., 1] * (math.sin(TARGET_MAX_ELEVATION) - sin_low)
-    else:
+    elif elevation == "angle":
         el_low = xp.arcsin(sin_low)
         sin_el = xp.sin(el_low + u[..., 1] * (TARGET_MAX_ELEVATION - el_low))
+    else:  # "top": the lower half of u[..., 1] as "angle", the upper half in the top band
+        el_low, lower = xp.arcsin(sin_low), u[..., 1] < 0.5
+        v = xp.where(lower, 2.0 * u[..., 1], 2.0 * u[..., 1] - 1.0)
+        low = xp.where(lower, el_low, TOP_ELEVATION)
+        sin_el = xp.sin(low + v * (TARGET_MAX_ELEVATION - low))
     cos_el = xp.sqrt(xp.maximum(1.0 - sin_el**2, 0.0))
     az = (2.0 * u[..., 2] - 1.0) * math.pi
     offset = xp.stack([r * cos_el * xp.cos(az), r * cos_el * xp.sin(az), r * sin_el], axis=-1)

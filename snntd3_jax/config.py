@@ -60,7 +60,7 @@ ACTORS = ("snn", "mlp")
 EVAL_ACTORS = ("online", "target")  # which of TD3's actors a run scores and writes
 RESETS = ("zero", "subtract")
 TARGET_MOTIONS = ("fixed", "jumps", "glides")  # envs.reacher3d.TARGET_MOTIONS
-TARGET_ELEVATIONS = ("volume", "angle")  # envs.task.TARGET_ELEVATIONS
+TARGET_ELEVATIONS = ("volume", "angle", "top")  # envs.task.TARGET_ELEVATIONS
 START_POSES = ("task", "wide", "elbow_up", "trap")  # envs.task.START_POSES
 NETWORK_PRECISIONS = ("highest", "high", "default", "bfloat16")  # learner.networks.dense_layer
 MATMUL_PRECISIONS = ("highest", "high", "default", "float32", "tensorfloat32", "bfloat16")
@@ -157,8 +157,9 @@ class EnvConfig(Section):
     target_motion: str = "fixed"
     """Training targets: 'fixed' per episode, or moving within one ('jumps', 'glides')."""
     target_elevation: str = "volume"
-    """Training targets' elevation: 'volume' (uniform in the shell's volume, the task's) or 'angle'
-    (uniform in angle: about twice the share near the top)."""
+    """Training targets' elevation: 'volume' (uniform in the shell's volume, the task's), 'angle'
+    (uniform in angle: about twice the share near the top) or 'top' (half as 'angle', half in the
+    band from 50 degrees to the top: about twice again the targets the elbow-up pose cannot reach)."""
     start_poses: str = "task"
     """Training start poses: 'task', 'wide' (bent postures over most of the joint ranges) or
     'elbow_up' (half the episodes near the elbow-up pose nearest their target) or 'trap' (the

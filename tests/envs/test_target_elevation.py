@@ -43,17 +43,45 @@ def test_angle_sampling_is_uniform_in_angle_and_stays_in_the_shell():
     assert 1.4 < high_angle / high_volume < 2.2, (high_angle, high_volume)
 
 
+def _trap_share(targets):
+    """Share of ``targets`` that the elbow-up pose nearest each leaves more than TRAP_SHORT short
+    (the episodes that start_poses="trap" starts near that pose)."""
+    pose = task.elbow_up_qpos(targets, np)
+    return float((np.linalg.norm(task.forward_kinematics(pose, np)[1] - targets, axis=-1) > task.TRAP_SHORT).mean())
+
+
+def test_top_sampling_draws_half_as_angle_and_half_in_the_top_band():
+    u = np.random.default_rng(1).uniform(size=(100_000, 3))
+    el_top, r_top = _elevation(task.target_from_uniform(u, np, "top"))
+    lower = u[:, 1] < 0.5
+    # the lower half of the elevation sample is "angle" of twice that sample; the upper half the band
+    doubled = u.copy()
+    doubled[:, 1] = 2.0 * u[:, 1]
+    el_angle, r_angle = _elevation(task.target_from_uniform(doubled, np, "angle"))
+    np.testing.assert_allclose(el_top[lower], el_angle[lower], atol=1e-9)
+    np.testing.assert_allclose(r_top, r_angle, rtol=1e-12)
+    band = el_top[~lower]
+    np.testing.assert_allclose(band, task.TOP_ELEVATION + (2.0 * u[~lower, 1] - 1.0) * (task.TARGET_MAX_ELEVATION - task.TOP_ELEVATION),
+                               atol=1e-9)
+    assert el_top.max() <= task.TARGET_MAX_ELEVATION + 1e-9
+    assert task.target_from_uniform(u, np, "top")[:, 2].min() >= task.TARGET_MIN_HEIGHT - 1e-9
+    # what it is for: about twice the trap targets of "angle", which has about twice the task's
+    shares = {e: _trap_share(task.target_from_uniform(u, np, e)) for e in ("volume", "angle", "top")}
+    assert 0.05 < shares["volume"] < 0.09 and 1.6 < shares["angle"] / shares["volume"] < 2.0, shares
+    assert 1.8 < shares["top"] / shares["angle"] < 2.4, shares
+
+
 def test_env_resets_follow_the_chosen_sampling():
     keys = jax.random.split(jax.random.PRNGKey(5), 4096)
     shares = {}
-    for elevation in ("volume", "angle"):
+    for elevation in ("volume", "angle", "top"):
         env = Reacher3D(target_elevation=elevation)
         targets = np.asarray(jax.vmap(env.reset)(keys).target)
         shares[elevation] = float((_elevation(targets)[0] > HIGH).mean())
         # 4096 draws: the share is within 4 standard errors of the definition's
         expected = _expected_high_share(elevation)
         assert abs(shares[elevation] - expected) < 4 * math.sqrt(expected * (1 - expected) / len(keys)), (elevation, shares)
-    assert shares["angle"] > 1.3 * shares["volume"]
+    assert shares["top"] > 1.3 * shares["angle"] > 1.3 * 1.3 * shares["volume"]
 
 
 def test_bad_target_elevation_is_refused_everywhere():
@@ -78,7 +106,8 @@ def test_trainer_trains_on_angle_targets_and_evaluates_on_the_tasks():
 def test_cli_option():
     from snntd3_jax.cli import train
 
-    args = train.build_parser().parse_args(["--target-elevation", "angle"])
-    assert train.config_from_args(args).env.target_elevation == "angle"
+    for elevation in ("angle", "top"):
+        args = train.build_parser().parse_args(["--target-elevation", elevation])
+        assert train.config_from_args(args).env.target_elevation == elevation
     with pytest.raises(SystemExit):
         train.build_parser().parse_args(["--target-elevation", "sine"])
