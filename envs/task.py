@@ -190,13 +190,11 @@ def target_from_uniform(u, xp: ModuleType, elevation: str = "volume"):
     sin_low = xp.maximum((TARGET_MIN_HEIGHT - SHOULDER[2]) / r, -1.0)
     if elevation == "volume":
         sin_el = sin_low + u[..., 1] * (math.sin(TARGET_MAX_ELEVATION) - sin_low)
-    elif elevation == "angle":
-        el_low = xp.arcsin(sin_low)
-        sin_el = xp.sin(el_low + u[..., 1] * (TARGET_MAX_ELEVATION - el_low))
-    else:  # "top": the lower half of u[..., 1] as "angle", the upper half in the top band
-        el_low, lower = xp.arcsin(sin_low), u[..., 1] < 0.5
-        v = xp.where(lower, 2.0 * u[..., 1], 2.0 * u[..., 1] - 1.0)
-        low = xp.where(lower, el_low, TOP_ELEVATION)
+    else:  # uniform in angle from ``low`` to the top
+        low, v = xp.arcsin(sin_low), u[..., 1]
+        if elevation == "top":  # the lower half of the sample as "angle", the upper half in the top band
+            lower = v < 0.5
+            low, v = xp.where(lower, low, TOP_ELEVATION), xp.where(lower, 2.0 * v, 2.0 * v - 1.0)
         sin_el = xp.sin(low + v * (TARGET_MAX_ELEVATION - low))
     cos_el = xp.sqrt(xp.maximum(1.0 - sin_el**2, 0.0))
     az = (2.0 * u[..., 2] - 1.0) * math.pi

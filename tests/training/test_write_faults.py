@@ -125,10 +125,9 @@ def test_a_full_disk_during_a_checkpoint_keeps_the_earlier_one(tmp_path, wait):
                 assert checkpoints.finish_save() == (None if wait else 2)
             except WriteFailed as err:
                 message = str(err)
-        if disk.hit:
-            assert message is not None, n  # no failure goes unsaid
         if not disk.hit:
             break
+        assert message is not None, n  # no failure goes unsaid
         failures += 1
         assert "\n" not in message and "No space left on device" in message and "checkpoint 2" in message, message
         assert checkpoints.steps() == [1], n
